@@ -1,0 +1,94 @@
+"""The dynamics-model protocol: fit on (observation + action → observation change), predict with uncertainty."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+import torch
+
+from mbrl_mujoco.config import ModelConfig
+from mbrl_mujoco.tasks import Task
+
+
+class Prediction(NamedTuple):
+    """What every model returns, each `(S × B × out_dim)` on the model's device; None where it has no such term."""
+
+    mean: torch.Tensor
+    epistemic: torch.Tensor | None
+    aleatoric: torch.Tensor | None
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """Per seed (and member, where there are members) results of one fit, as numpy arrays `(S,)` or `(S × E)`."""
+
+    epochs: np.ndarray
+    train_loss: np.ndarray
+    val_loss: np.ndarray
+
+
+class ModelDiverged(RuntimeError):
+    """A fit produced a non-finite loss or non-finite parameters; the model must not be used for planning."""
+
+
+def check_finite(name: str, array: torch.Tensor | np.ndarray) -> None:
+    """Raise ValueError naming `name` if `array` holds NaN or infinite values."""
+    finite = torch.isfinite(array).all() if isinstance(array, torch.Tensor) else np.isfinite(array).all()
+    if not bool(finite):
+        raise ValueError(f"{name} contains NaN or infinite values; it must be finite")
+
+
+class DynamicsModel(abc.ABC):
+    """S independent models (one per seed) trained and queried in one batched call.
+
+    Inputs are `[observation, action]` `(S × N × in_dim)`, targets the observation change `(S × N × out_dim)`.
+    `generators[k]` is seed k's private random stream (initialisation, minibatch order, dropout masks).
+    """
+
+    def __init__(
+        self,
+        *,
+        in_dim: int,
+        out_dim: int,
+        config: ModelConfig,
+        generators: Sequence[torch.Generator],
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ):
+        self.in_dim, self.out_dim = in_dim, out_dim
+        self.config = config
+        self.generators = list(generators)
+        self.n_seeds = len(self.generators)
+        self.device = torch.device(device)
+        self.dtype = dtype
+
+    @classmethod
+    def for_task(cls, task: Task, *, backend: str = "mujoco", **kwargs) -> DynamicsModel:
+        """A model of `task`'s dynamics: inputs observation + action, outputs the observation change.
+        `backend` names the simulator, which only the oracle uses."""
+        return cls(in_dim=task.obs_dim + task.act_dim, out_dim=task.obs_dim, **kwargs)
+
+    @abc.abstractmethod
+    def fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> FitReport:
+        """Train every seed's model on its own data, warm-starting from the previous fit."""
+
+    @abc.abstractmethod
+    def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
+        """Predicted observation change for `inputs (S × B × in_dim)`; `variance=False` may skip the variances."""
+
+    def imagine(self, obs: torch.Tensor, actions: torch.Tensor, *, physics: np.ndarray | None = None) -> torch.Tensor:
+        """Predicted observations `(S × N × H × obs_dim)` along `actions (S × N × H × act_dim)` from `obs (S × obs_dim)`,
+        propagating the predictive mean; entry t is the observation after the t-th action.
+
+        `physics` is the simulator's true state `(S × nstate)`; learnt models ignore it (the oracle uses it).
+        """
+        n, horizon = actions.shape[1], actions.shape[2]
+        state = obs[:, None, :].expand(-1, n, -1)
+        predicted = []
+        for t in range(horizon):
+            state = state + self.predict(torch.cat([state, actions[:, :, t]], dim=-1), variance=False).mean
+            predicted.append(state)
+        return torch.stack(predicted, dim=2)

@@ -1,0 +1,1 @@
+"""Random shooting over seeds × sequences, and the exploration policies."""

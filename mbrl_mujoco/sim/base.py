@@ -1,0 +1,59 @@
+"""The batched simulator interface: S independent copies of one task, stepped together."""
+
+from __future__ import annotations
+
+import abc
+from typing import Sequence
+
+import numpy as np
+
+from mbrl_mujoco.tasks import Task
+
+
+class BatchedSim(abc.ABC):
+    """S copies of `task`. Arrays carry the copy axis first: observations `(S × obs_dim)`, actions `(S × act_dim)`.
+
+    Actions are validated (shape, finiteness) before they reach the engine and clipped to the task's action box,
+    as the paper's planner assumes. A rejected call leaves every copy as it was.
+    """
+
+    def __init__(self, task: Task, n_copies: int):
+        if n_copies < 1:
+            raise ValueError(f"n_copies must be at least 1, got {n_copies}")
+        self.task = task
+        self.n_copies = n_copies
+
+    @abc.abstractmethod
+    def reset(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Draw each copy's initial state from its own generator; returns observations `(S × obs_dim)`."""
+
+    @abc.abstractmethod
+    def step(self, actions: np.ndarray) -> np.ndarray:
+        """Advance every copy by one control step under `actions (S × act_dim)`; returns observations."""
+
+    @abc.abstractmethod
+    def observation(self) -> np.ndarray:
+        """Current observations `(S × obs_dim)`."""
+
+    @abc.abstractmethod
+    def get_state(self) -> np.ndarray:
+        """Full physics state of each copy `(S × nstate)`."""
+
+    @abc.abstractmethod
+    def set_state(self, states: np.ndarray) -> np.ndarray:
+        """Set each copy's full physics state `(S × nstate)`; returns observations."""
+
+    @abc.abstractmethod
+    def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Observations `(B × H × obs_dim)` after each of H control steps from `states (B × nstate)` under
+        `actions (B × H × act_dim)`. Leaves the S copies untouched."""
+
+    def check_actions(self, actions: np.ndarray, leading: tuple[int, ...]) -> np.ndarray:
+        """Validated float64 actions of shape `leading + (act_dim,)`, clipped to the action box."""
+        actions = np.asarray(actions, dtype=np.float64)
+        expected = (*leading, self.task.act_dim)
+        if actions.shape != expected:
+            raise ValueError(f"actions must have shape {expected} (copies × act_dim), got {actions.shape}")
+        if not np.isfinite(actions).all():
+            raise ValueError("actions contain NaN or infinite values; they must be finite")
+        return np.clip(actions, self.task.act_low, self.task.act_high)

@@ -1,0 +1,100 @@
+"""The task protocol: a MuJoCo model file, its observation layout, the paper's reward, and its resets."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import resources
+from typing import Callable, ClassVar
+
+import mujoco
+import numpy as np
+import torch
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Named observation indices, resolved once: `layout.vx` is the column of the forward velocity."""
+
+    names: tuple[str, ...]
+
+    def __getattr__(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise AttributeError(f"observation has no dimension {name!r}; it has {self.names}") from None
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+class Task(abc.ABC):
+    """One benchmark task. Subclasses set the class variables and implement the abstract methods.
+
+    Everything here is batched over any leading dimensions, so the same code serves one MjData,
+    S simulator copies, and S × N × H predicted states.
+    """
+
+    name: ClassVar[str]
+    xml_file: ClassVar[str]
+    gym_id: ClassVar[str]
+    """Gymnasium id under which the task is registered, e.g. 'mbrl_mujoco/Pendulum-v0'."""
+    obs_names: ClassVar[tuple[str, ...]]
+    frame_skip: ClassVar[int]
+    """Physics steps per control step: dt = timestep × frame_skip."""
+    horizon: ClassVar[int]
+    """Steps per episode (the paper's Table 2)."""
+    episodes: ClassVar[int]
+    """Episodes per run, the first one random (the paper's Table 2)."""
+    reward_formula: ClassVar[str]
+    """The paper's Table 3 formula, as text."""
+    post_step: ClassVar[Callable[[np.ndarray, np.ndarray, float], None] | None] = None
+    """Optional in-place correction of (qpos, qvel) after each control step, given dt (the pendulum's speed clip)."""
+
+    @cached_property
+    def model(self) -> mujoco.MjModel:
+        return mujoco.MjModel.from_xml_path(str(resources.files("mbrl_mujoco.tasks") / self.xml_file))
+
+    @cached_property
+    def obs(self) -> ObsLayout:
+        return ObsLayout(self.obs_names)
+
+    @property
+    def obs_dim(self) -> int:
+        return len(self.obs_names)
+
+    @property
+    def act_dim(self) -> int:
+        return self.model.nu
+
+    @property
+    def act_low(self) -> np.ndarray:
+        return self.model.actuator_ctrlrange[:, 0].copy()
+
+    @property
+    def act_high(self) -> np.ndarray:
+        return self.model.actuator_ctrlrange[:, 1].copy()
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep) * self.frame_skip
+
+    @abc.abstractmethod
+    def observation(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
+        """Observation `[..., obs_dim]` from `qpos [..., nq]`, `qvel [..., nv]`, `sensordata [..., nsensordata]`."""
+
+    @abc.abstractmethod
+    def reset_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Initial `(qpos [nq], qvel [nv])` drawn from the task's reset distribution."""
+
+    @abc.abstractmethod
+    def reward_terms(self, obs: torch.Tensor, act: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The paper's reward, term by term, each `[...]` for `obs [..., obs_dim]`, `act [..., act_dim]`."""
+
+    def reward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """The paper's Table 3 reward r(s_t, a_t), `[...]`: the sum of `reward_terms`."""
+        return sum(self.reward_terms(obs, act).values())
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"

@@ -1,0 +1,1 @@
+"""Reports: tables, plots and rerun recordings (installed as mbrl_mujoco.viz)."""
