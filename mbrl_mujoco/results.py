@@ -1,0 +1,542 @@
+"""The results store: one SQLite file holding a row per run (cell) and a row per (run, seed, episode).
+
+Only the driver process writes (the `run` command, or the `bench` driver that receives its workers' events); every
+episode is committed in one transaction as it finishes, so a killed process loses at most the episodes in flight.
+The `table` and `plot` commands open the store read-only (SQLite URI `mode=ro`).
+
+Nothing is unpickled: configurations, diagnostics and timings are stored as JSON text.
+
+Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA application_id` marks the file as ours):
+
+    runs(id, env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds, versions_json, git_rev,
+         device, host, pid, status ∈ {running, done, failed}, error, started_at, finished_at,
+         time_planning, time_training, time_simulation, time_wall)
+    episodes(run_id, seed, episode, return, wall_s, timing_json, diagnostics_json)  PRIMARY KEY (run_id, seed, episode)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import socket
+import sqlite3
+import subprocess
+import time
+import traceback
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from mbrl_mujoco.events import BaseObserver, EpisodeEvent
+
+SCHEMA_VERSION = 1
+APPLICATION_ID = 0x4D42524C  # "MBRL": tells our stores apart from any other SQLite file
+STATUSES = ("running", "done", "failed")
+CELL_KEYS = ("env", "model", "backend", "profile")
+"""A cell of the grid: the run's identity besides its configuration hash."""
+
+# Packages whose versions every run records (missing ones are recorded as absent, not an error).
+RECORDED_PACKAGES = ("mbrl-mujoco", "torch", "mujoco", "numpy", "gymnasium", "dm-control", "gpytorch", "scipy", "pybullet", "ray")
+
+_SCHEMA = """
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    env TEXT NOT NULL,
+    model TEXT NOT NULL,
+    backend TEXT NOT NULL,
+    profile TEXT NOT NULL,
+    config_hash TEXT NOT NULL,
+    config_json TEXT NOT NULL,
+    seeds_json TEXT NOT NULL,
+    n_seeds INTEGER NOT NULL,
+    versions_json TEXT NOT NULL,
+    git_rev TEXT,
+    device TEXT,
+    host TEXT,
+    pid INTEGER,
+    status TEXT NOT NULL CHECK (status IN ('running', 'done', 'failed')),
+    error TEXT,
+    started_at REAL NOT NULL,
+    finished_at REAL,
+    time_planning REAL,
+    time_training REAL,
+    time_simulation REAL,
+    time_wall REAL
+);
+CREATE INDEX runs_cell ON runs (env, model, backend, profile, config_hash);
+CREATE TABLE episodes (
+    run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+    seed INTEGER NOT NULL,
+    episode INTEGER NOT NULL,
+    return REAL NOT NULL,
+    wall_s REAL,
+    timing_json TEXT NOT NULL,
+    diagnostics_json TEXT NOT NULL,
+    PRIMARY KEY (run_id, seed, episode)
+);
+"""
+
+
+class StoreError(Exception):
+    """A results store that cannot be opened or used as asked (missing folder, foreign or corrupt file, version)."""
+
+
+def canonical_json(value: Any) -> str:
+    """JSON with sorted keys and no whitespace: the same configuration always gives the same text."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=_json_default, allow_nan=True)
+
+
+def hash_config(config: dict[str, Any]) -> str:
+    """SHA-256 (hex, first 16 digits) of a configuration's canonical JSON: a run's identity within its cell."""
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:16]
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (set, frozenset)):
+        return sorted(value)
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON-serialisable in a run configuration: {type(value).__name__}")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of the packages a result depends on (None where a package is absent)."""
+    versions: dict[str, str | None] = {}
+    for name in RECORDED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def git_revision() -> str | None:
+    """The source tree's git commit (with '+dirty' when it has uncommitted changes), or None outside a checkout."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        if rev.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=5,
+        )
+        return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One row of `runs`, decoded."""
+
+    id: int
+    env: str
+    model: str
+    backend: str
+    profile: str
+    config_hash: str
+    config: dict[str, Any]
+    seeds: list[int]
+    versions: dict[str, str | None]
+    git_rev: str | None
+    device: str | None
+    host: str | None
+    pid: int | None
+    status: str
+    error: str | None
+    started_at: float
+    finished_at: float | None
+    time_planning: float | None
+    time_training: float | None
+    time_simulation: float | None
+    time_wall: float | None
+
+    @property
+    def cell(self) -> tuple[str, str, str, str]:
+        return (self.env, self.model, self.backend, self.profile)
+
+
+@dataclass(frozen=True)
+class RunEpisodes:
+    """All episodes of one run as arrays over (seed, episode).
+
+    `returns (S × E)` (NaN where an episode is missing, e.g. in an interrupted run), `wall (E,)` seconds per
+    episode (shared by the lockstep seeds), `timing` name → `(E,)`, `diagnostics` name → `(S × E)`.
+    """
+
+    seeds: list[int]
+    returns: np.ndarray
+    wall: np.ndarray
+    timing: dict[str, np.ndarray]
+    diagnostics: dict[str, np.ndarray]
+
+
+class ResultsStore:
+    """A results store file: created when missing (unless read-only), else checked to be ours and of our version.
+
+    Opening never modifies a file that is not a valid store of this version: a foreign SQLite file, a corrupt file
+    and a store of another schema version each raise `StoreError` naming the file and what was wrong.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, readonly: bool = False):
+        self.path = Path(path)
+        self.readonly = readonly
+        self._conn = self._open()
+
+    # -- opening ------------------------------------------------------------------------------------------------
+
+    def _open(self) -> sqlite3.Connection:
+        path = self.path
+        if path.is_dir():
+            raise StoreError(f"results store {path} is a folder; give a file path such as {path / 'results.db'}")
+        exists = path.exists()
+        if self.readonly:
+            if not exists:
+                raise StoreError(f"results store {path} does not exist (run `mbrl-mujoco bench` or `run` first)")
+            if path.stat().st_size == 0:
+                raise StoreError(f"results store {path} is an empty file, not a results store")
+            conn = self._connect(f"{path.resolve().as_uri()}?mode=ro")
+            self._check(conn)
+            return conn
+
+        folder = path.parent
+        if not folder.is_dir():
+            raise StoreError(f"cannot create results store {path}: folder {folder} does not exist")
+        if exists:
+            if not os.access(path, os.R_OK | os.W_OK):
+                raise StoreError(f"results store {path} cannot be read and written by this user")
+            if path.stat().st_size == 0:
+                raise StoreError(f"results store {path} is an empty file, not a results store; remove it or pick another path")
+            # Check the header before connecting writably, so that a foreign file is never touched.
+            _check_header(path)
+            conn = self._connect(str(path))
+            self._check(conn)
+        else:
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise StoreError(f"cannot create results store {path}: folder {folder} is not writable")
+            conn = self._connect(str(path))
+            try:
+                with conn:
+                    conn.executescript(_SCHEMA)
+                    conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                    conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            except sqlite3.Error as err:
+                conn.close()
+                raise StoreError(f"cannot create results store {path}: {err}") from err
+        try:
+            conn.execute("PRAGMA journal_mode = WAL")
+        except sqlite3.Error as err:
+            conn.close()
+            raise StoreError(f"cannot open results store {path} for writing: {err}") from err
+        return conn
+
+    def _connect(self, target: str) -> sqlite3.Connection:
+        try:
+            conn = sqlite3.connect(target, uri=target.startswith("file:"), timeout=30.0, isolation_level=None)
+        except sqlite3.Error as err:
+            raise StoreError(f"cannot open results store {self.path}: {err}") from err
+        conn.row_factory = sqlite3.Row
+        conn.execute("PRAGMA foreign_keys = ON")
+        return conn
+
+    def _check(self, conn: sqlite3.Connection) -> None:
+        try:
+            app_id = conn.execute("PRAGMA application_id").fetchone()[0]
+            version = conn.execute("PRAGMA user_version").fetchone()[0]
+            tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        except sqlite3.DatabaseError as err:
+            conn.close()
+            raise StoreError(f"{self.path} is not a results store (corrupt or not SQLite: {err})") from err
+        if app_id != APPLICATION_ID or not {"runs", "episodes"} <= tables:
+            conn.close()
+            raise StoreError(f"{self.path} is an SQLite file but not an mbrl-mujoco results store; pick another path")
+        if version != SCHEMA_VERSION:
+            conn.close()
+            raise StoreError(
+                f"results store {self.path} has schema version {version}; this mbrl-mujoco reads version "
+                f"{SCHEMA_VERSION}. Use the mbrl-mujoco release that wrote it, or write to a new store"
+            )
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> ResultsStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- writing ------------------------------------------------------------------------------------------------
+
+    def _writable(self) -> sqlite3.Connection:
+        if self.readonly:
+            raise StoreError(f"results store {self.path} was opened read-only")
+        return self._conn
+
+    def start_run(
+        self,
+        *,
+        cell: dict[str, str],
+        config: dict[str, Any],
+        seeds: Iterable[int],
+        config_hash: str | None = None,
+        device: str | None = None,
+    ) -> int:
+        """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS."""
+        conn = self._writable()
+        missing = [key for key in CELL_KEYS if not cell.get(key)]
+        if missing:
+            raise ValueError(f"a run needs its cell keys {', '.join(CELL_KEYS)}; missing: {', '.join(missing)}")
+        seeds = [int(s) for s in seeds]
+        with conn:
+            cur = conn.execute(
+                "INSERT INTO runs (env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds,"
+                " versions_json, git_rev, device, host, pid, status, started_at)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?)",
+                (
+                    cell["env"], cell["model"], cell["backend"], cell["profile"],
+                    config_hash or hash_config(config), canonical_json(config), json.dumps(seeds), len(seeds),
+                    json.dumps(package_versions()), git_revision(), device, socket.gethostname(), os.getpid(),
+                    time.time(),
+                ),
+            )
+        return int(cur.lastrowid)
+
+    def add_episode(
+        self,
+        run_id: int,
+        seeds: list[int],
+        event: EpisodeEvent,
+        *,
+        wall_s: float | None = None,
+    ) -> None:
+        """Commit one episode of all seeds (a row per seed) in one transaction."""
+        conn = self._writable()
+        returns = np.asarray(event.returns, dtype=float).reshape(-1)
+        if returns.shape[0] != len(seeds):
+            raise ValueError(f"episode {event.episode}: {returns.shape[0]} returns for {len(seeds)} seeds")
+        diagnostics = {name: np.asarray(v, dtype=float).reshape(-1) for name, v in event.diagnostics.items()}
+        for name, values in diagnostics.items():
+            if values.shape[0] != len(seeds):
+                raise ValueError(f"episode {event.episode}: diagnostic {name!r} has {values.shape[0]} values for {len(seeds)} seeds")
+        timing = {name: float(v) for name, v in event.timing.items()}
+        timing_json = json.dumps(timing)
+        rows = [
+            (
+                run_id, seed, int(event.episode), float(returns[i]), wall_s, timing_json,
+                json.dumps({name: _json_float(values[i]) for name, values in diagnostics.items()}),
+            )
+            for i, seed in enumerate(seeds)
+        ]
+        with conn:
+            conn.executemany(
+                "INSERT INTO episodes (run_id, seed, episode, return, wall_s, timing_json, diagnostics_json)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                rows,
+            )
+
+    def finish_run(self, run_id: int, *, error: str | None = None) -> None:
+        """Set a run's status to 'done' (no error) or 'failed' (with the error text), with its summed timings."""
+        conn = self._writable()
+        totals = {"planning": 0.0, "training": 0.0, "simulation": 0.0}
+        wall = 0.0
+        for row in conn.execute(
+            "SELECT timing_json, wall_s FROM episodes WHERE run_id = ? AND seed = (SELECT MIN(seed) FROM episodes WHERE run_id = ?)",
+            (run_id, run_id),
+        ):
+            timing = json.loads(row["timing_json"])
+            for name in totals:
+                totals[name] += float(timing.get(name, 0.0))
+            wall += float(row["wall_s"] or 0.0)
+        with conn:
+            conn.execute(
+                "UPDATE runs SET status = ?, error = ?, finished_at = ?, time_planning = ?, time_training = ?,"
+                " time_simulation = ?, time_wall = ? WHERE id = ?",
+                (
+                    "failed" if error is not None else "done", error, time.time(),
+                    totals["planning"], totals["training"], totals["simulation"], wall, run_id,
+                ),
+            )
+
+    def delete_runs(self, run_ids: Iterable[int]) -> None:
+        """Delete runs and their episodes (an interrupted or failed run before it is redone) in one transaction."""
+        conn = self._writable()
+        ids = [(int(i),) for i in run_ids]
+        with conn:
+            conn.executemany("DELETE FROM episodes WHERE run_id = ?", ids)
+            conn.executemany("DELETE FROM runs WHERE id = ?", ids)
+
+    # -- reading ------------------------------------------------------------------------------------------------
+
+    def runs(
+        self,
+        *,
+        status: str | None = None,
+        env: str | None = None,
+        model: str | None = None,
+        backend: str | None = None,
+        profile: str | None = None,
+        config_hash: str | None = None,
+    ) -> list[RunRecord]:
+        """Runs matching every given filter, oldest first."""
+        if status is not None and status not in STATUSES:
+            raise ValueError(f"unknown run status {status!r}; valid: {', '.join(STATUSES)}")
+        filters = {"status": status, "env": env, "model": model, "backend": backend, "profile": profile, "config_hash": config_hash}
+        clauses = [f"{key} = ?" for key, value in filters.items() if value is not None]
+        values = [value for value in filters.values() if value is not None]
+        where = f" WHERE {' AND '.join(clauses)}" if clauses else ""
+        rows = self._conn.execute(f"SELECT * FROM runs{where} ORDER BY id", values).fetchall()
+        return [_decode_run(row) for row in rows]
+
+    def episode_count(self, run_id: int) -> int:
+        """Number of episode rows (seed × episode) of a run."""
+        return int(self._conn.execute("SELECT COUNT(*) FROM episodes WHERE run_id = ?", (run_id,)).fetchone()[0])
+
+    def episodes(self, run_id: int) -> RunEpisodes:
+        """A run's episodes as (seed × episode) arrays; see RunEpisodes."""
+        run = self._conn.execute("SELECT seeds_json FROM runs WHERE id = ?", (run_id,)).fetchone()
+        if run is None:
+            raise ValueError(f"no run with id {run_id} in {self.path}")
+        seeds = json.loads(run["seeds_json"])
+        rows = self._conn.execute(
+            "SELECT seed, episode, return, wall_s, timing_json, diagnostics_json FROM episodes WHERE run_id = ?"
+            " ORDER BY episode, seed",
+            (run_id,),
+        ).fetchall()
+        n_episodes = 1 + max((row["episode"] for row in rows), default=-1)
+        seed_index = {seed: i for i, seed in enumerate(seeds)}
+        returns = np.full((len(seeds), n_episodes), np.nan)
+        wall = np.full(n_episodes, np.nan)
+        timing: dict[str, np.ndarray] = {}
+        diagnostics: dict[str, np.ndarray] = {}
+        for row in rows:
+            i, e = seed_index[row["seed"]], row["episode"]
+            returns[i, e] = row["return"]
+            if row["wall_s"] is not None:
+                wall[e] = row["wall_s"]
+            for name, value in json.loads(row["timing_json"]).items():
+                timing.setdefault(name, np.full(n_episodes, np.nan))[e] = value
+            for name, value in json.loads(row["diagnostics_json"]).items():
+                diagnostics.setdefault(name, np.full((len(seeds), n_episodes), np.nan))[i, e] = np.nan if value is None else value
+        return RunEpisodes(seeds=seeds, returns=returns, wall=wall, timing=timing, diagnostics=diagnostics)
+
+
+def _json_float(value: float) -> float | None:
+    value = float(value)
+    return None if math.isnan(value) else value  # NaN is not JSON; None reads back as NaN
+
+
+def _decode_run(row: sqlite3.Row) -> RunRecord:
+    return RunRecord(
+        id=row["id"], env=row["env"], model=row["model"], backend=row["backend"], profile=row["profile"],
+        config_hash=row["config_hash"], config=json.loads(row["config_json"]), seeds=json.loads(row["seeds_json"]),
+        versions=json.loads(row["versions_json"]), git_rev=row["git_rev"], device=row["device"], host=row["host"],
+        pid=row["pid"], status=row["status"], error=row["error"], started_at=row["started_at"],
+        finished_at=row["finished_at"], time_planning=row["time_planning"], time_training=row["time_training"],
+        time_simulation=row["time_simulation"], time_wall=row["time_wall"],
+    )
+
+
+def _check_header(path: Path) -> None:
+    """Raise StoreError unless the file starts with SQLite's magic header (read without opening it writably)."""
+    try:
+        with open(path, "rb") as f:
+            header = f.read(16)
+    except OSError as err:
+        raise StoreError(f"cannot read results store {path}: {err}") from err
+    if header != b"SQLite format 3\x00":
+        raise StoreError(f"{path} is not a results store (not an SQLite file); pick another path")
+
+
+def cell_of(config: dict[str, Any]) -> dict[str, str]:
+    """The cell keys (env, model, backend, profile) of a resolved configuration dictionary.
+
+    Accepts `env` or `task` for the task, and `model` as a name or as a model section with a `name`.
+    """
+    def pick(*keys: str) -> Any:
+        for key in keys:
+            if key in config:
+                return config[key]
+        return None
+
+    model = pick("model")
+    if isinstance(model, dict):
+        model = model.get("name")
+    cell = {"env": pick("env", "task"), "model": model, "backend": pick("backend"), "profile": pick("profile")}
+    missing = [key for key, value in cell.items() if not value]
+    if missing:
+        raise ValueError(f"configuration lacks the cell keys {', '.join(missing)} (needs env, model, backend, profile)")
+    return {key: str(value) for key, value in cell.items()}
+
+
+class StoreWriter(BaseObserver):
+    """The loop observer that writes one run into a ResultsStore.
+
+    `on_run_start` creates the run row (status running), `on_episode` commits one episode of all seeds in one
+    transaction, `on_run_end` sets done, or failed with the error text. An episode's wall-clock is the event's
+    `timing["wall"]` when the loop (or a worker) measured it, else the time since the previous event here.
+    `cell` overrides the cell keys read from the configuration; `config_hash` overrides `hash_config(config)`.
+    """
+
+    def __init__(
+        self,
+        store: ResultsStore,
+        config: dict[str, Any],
+        seeds: Iterable[int],
+        *,
+        cell: dict[str, str] | None = None,
+        config_hash: str | None = None,
+        device: str | None = None,
+    ):
+        self.store = store
+        self.config = config
+        self.seeds = [int(s) for s in seeds]
+        self.cell = cell or cell_of(config)
+        self.config_hash = config_hash or hash_config(config)
+        self.device = device if device is not None else _device_of(config)
+        self.run_id: int | None = None
+        self._last = 0.0
+
+    def on_run_start(self, config: dict[str, Any] | None = None, seeds: list[int] | None = None) -> None:
+        # The loop passes its own view of config and seeds; the ones given at construction are authoritative,
+        # since they are what the grid hashed to decide what is done.
+        self.run_id = self.store.start_run(
+            cell=self.cell, config=self.config, seeds=self.seeds, config_hash=self.config_hash, device=self.device
+        )
+        self._last = time.perf_counter()
+
+    def on_episode(self, event: EpisodeEvent) -> None:
+        if self.run_id is None:
+            raise RuntimeError("StoreWriter.on_episode before on_run_start")
+        now = time.perf_counter()
+        wall = float(event.timing["wall"]) if "wall" in event.timing else now - self._last
+        self._last = now
+        self.store.add_episode(self.run_id, self.seeds, event, wall_s=wall)
+
+    def on_run_end(self, error: BaseException | str | None) -> None:
+        if self.run_id is None:
+            return
+        self.store.finish_run(self.run_id, error=error_text(error))
+
+
+def error_text(error: BaseException | str | None) -> str | None:
+    """A failure as stored: the exception's type, message and traceback (a string passes through unchanged)."""
+    if error is None or isinstance(error, str):
+        return error
+    text = "".join(traceback.format_exception(type(error), error, error.__traceback__)).strip()
+    return text or f"{type(error).__name__}: {error}"
+
+
+def _device_of(config: dict[str, Any]) -> str | None:
+    device = config.get("device")
+    return None if device is None else str(device)
