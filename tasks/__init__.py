@@ -18,12 +18,18 @@ _REGISTRY = {
 TASK_NAMES = tuple(_REGISTRY)
 
 
-def get_task(name: str, **options) -> Task:
-    """The task called `name` (one of TASK_NAMES); `options` go to its constructor (e.g. hopper's height variant)."""
+def task_class(name: str) -> type[Task]:
+    """The class of the task called `name` (one of TASK_NAMES), imported but not built: its class variables
+    (horizon, gym_id, ...) without loading the model."""
     if name not in _REGISTRY:
         raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASK_NAMES)}")
     module, cls = _REGISTRY[name].split(":")
-    return getattr(import_module(f"mbrl_mujoco.tasks.{module}"), cls)(**options)
+    return getattr(import_module(f"mbrl_mujoco.tasks.{module}"), cls)
 
 
-__all__ = ["TASK_NAMES", "ObsLayout", "Task", "get_task"]
+def get_task(name: str, **options) -> Task:
+    """The task called `name` (one of TASK_NAMES); `options` go to its constructor (e.g. hopper's height variant)."""
+    return task_class(name)(**options)
+
+
+__all__ = ["TASK_NAMES", "ObsLayout", "Task", "get_task", "task_class"]
