@@ -1,0 +1,80 @@
+"""`mbrl-mujoco tasks`: the task suite as a table (the paper's Tables 2 and 3) or as JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import unicodedata
+
+from mbrl_mujoco.tasks import TASK_NAMES, Task, get_task
+
+HELP = "List the tasks: observation and action sizes, action box, dt, horizon, episodes, the paper's reward."
+
+_COLUMNS = {  # JSON field -> table heading
+    "name": "task",
+    "gym_id": "gymnasium id",
+    "obs_dim": "obs",
+    "act_dim": "act",
+    "act_low": "act box",  # one table column for act_low and act_high
+    "dt": "dt",
+    "horizon": "horizon",
+    "episodes": "episodes",
+    "reward_formula": "reward r(s, a)",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--format", choices=("table", "json"), default="table", help="a markdown table (default) or JSON"
+    )
+
+
+def describe(task: Task) -> dict:
+    """One task's row: the fields of `_COLUMNS`, and `act_high` beside `act_low`."""
+    return {
+        "name": task.name,
+        "gym_id": task.gym_id,
+        "obs_dim": task.obs_dim,
+        "act_dim": task.act_dim,
+        "act_low": task.act_low.tolist(),
+        "act_high": task.act_high.tolist(),
+        "dt": round(task.dt, 12),  # 0.02 × 2 is 0.04000000000000001 in floating point
+        "horizon": task.horizon,
+        "episodes": task.episodes,
+        "reward_formula": task.reward_formula,
+    }
+
+
+def _box_text(low: list[float], high: list[float]) -> str:
+    if len(set(low)) == 1 and len(set(high)) == 1:  # the same interval on every action dimension
+        return f"[{low[0]:g}, {high[0]:g}]" + (f"^{len(low)}" if len(low) > 1 else "")
+    return " × ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(low, high))
+
+
+def _width(text: str) -> int:
+    """Printed width: combining marks (the dot of θ̇) take no column."""
+    return sum(not unicodedata.combining(ch) for ch in text)
+
+
+def _table(rows: list[dict]) -> str:
+    cells = [list(_COLUMNS.values())]
+    for row in rows:
+        text = {k: str(v) for k, v in row.items()} | {"dt": f"{row['dt']:g}", "act_low": _box_text(row["act_low"], row["act_high"])}
+        cells.append([text[k] for k in _COLUMNS])
+    widths = [max(_width(line[i]) for line in cells) for i in range(len(_COLUMNS))]
+    lines = ["| " + " | ".join(c + " " * (w - _width(c)) for c, w in zip(line, widths)) + " |" for line in cells]
+    lines.insert(1, "| " + " | ".join("-" * w for w in widths) + " |")
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    rows, failed = [], []
+    for name in TASK_NAMES:
+        try:
+            rows.append(describe(get_task(name)))
+        except Exception as err:  # noqa: BLE001  one broken task is reported, the others still listed
+            failed.append(name)
+            print(f"mbrl-mujoco tasks: task {name!r} could not be loaded: {err!r}", file=sys.stderr)
+    print(json.dumps(rows, indent=2, ensure_ascii=False) if args.format == "json" else _table(rows))
+    return 1 if failed else 0
