@@ -1,0 +1,84 @@
+"""The oracle: the task's own simulator used as the dynamics model, rolled out from the true physics state.
+
+It is the upper bound of random shooting on a task (MBBL reports the same row as GT-RS): the planner sees exactly
+what will happen. It learns nothing and predicts only through `imagine()`, which is handed the physics state.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from mbrl_mujoco.config import ModelConfig
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_finite
+from mbrl_mujoco.sim import make_sim
+from mbrl_mujoco.tasks import Task
+
+
+class Oracle(DynamicsModel):
+    """The true dynamics of `task` under `backend`, batched over all S × N planned sequences in one rollout.
+
+    Epistemic and aleatoric uncertainty: none (the simulator is deterministic and known), so exploration falls back
+    to the uniformly random action, as for the deterministic NN.
+
+    `predict()` is not available: an (observation, action) pair does not determine the next observation in general
+    (the inverted double pendulum's constraint force and the reacher's lagging fingertip reading depend on more
+    than the observation shows, and x positions are left out of the locomotion tasks' observations), so the oracle
+    would have to guess the hidden state. Rather than guess, it predicts only from the physics state.
+    """
+
+    def __init__(
+        self,
+        *,
+        in_dim: int,
+        out_dim: int,
+        config: ModelConfig,
+        generators: Sequence[torch.Generator],
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+        task: Task,
+        backend: str = "mujoco",
+    ):
+        super().__init__(in_dim=in_dim, out_dim=out_dim, config=config, generators=generators, device=device, dtype=dtype)
+        self.task = task
+        self.backend = backend
+        self.sim = make_sim(task, 1, backend)  # its rollout() leaves its one copy untouched; only rollout is used
+
+    @classmethod
+    def for_task(cls, task: Task, *, backend: str = "mujoco", **kwargs) -> Oracle:
+        return cls(in_dim=task.obs_dim + task.act_dim, out_dim=task.obs_dim, task=task, backend=backend, **kwargs)
+
+    def fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> FitReport:
+        """Learns nothing. Checks its inputs as every model does, so that bad data fails the same way everywhere."""
+        check_finite("inputs", inputs)
+        check_finite("targets", targets)
+        if inputs.shape[1] == 0:
+            raise ValueError("cannot fit on an empty buffer: inputs have no rows")
+        zeros = np.zeros(self.n_seeds)
+        return FitReport(epochs=np.zeros(self.n_seeds, dtype=np.int64), train_loss=zeros, val_loss=zeros.copy())
+
+    def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
+        raise NotImplementedError(
+            "the oracle cannot predict from (observation, action) alone, since the observation does not determine "
+            "the physics state; it predicts only through imagine(obs, actions, physics=sim.get_state())"
+        )
+
+    def imagine(self, obs: torch.Tensor, actions: torch.Tensor, *, physics: np.ndarray | None = None) -> torch.Tensor:
+        """Observations `(S × N × H × obs_dim)` along `actions (S × N × H × act_dim)` from the true states
+        `physics (S × nstate)` (the simulator's `get_state()`); `obs (S × obs_dim)` is not needed. Actions are
+        clipped to the box, as the simulator clips them."""
+        if physics is None:
+            raise ValueError("the oracle needs the simulator's true state: imagine(..., physics=sim.get_state())")
+        if actions.ndim != 4:
+            raise ValueError(f"actions must have shape (S, N, H, {self.task.act_dim}), got {tuple(actions.shape)}")
+        n_seeds, n_seq, horizon = actions.shape[:3]
+        physics = np.asarray(physics, dtype=np.float64)
+        if physics.shape[0] != n_seeds:
+            raise ValueError(f"physics must have one row per seed ({n_seeds}), got shape {physics.shape}")
+        flat_actions = actions.detach().to("cpu", torch.float64).numpy().reshape(n_seeds * n_seq, horizon, -1)
+        flat_states = np.repeat(physics, n_seq, axis=0)  # sequence k of seed s starts from seed s's state
+        predicted = self.sim.rollout(flat_states, flat_actions)
+        predicted = predicted.reshape(n_seeds, n_seq, horizon, self.task.obs_dim)
+        return torch.as_tensor(predicted, dtype=self.dtype, device=self.device)
