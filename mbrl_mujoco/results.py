@@ -92,8 +92,11 @@ def canonical_json(value: Any) -> str:
 
 
 def hash_config(config: dict[str, Any]) -> str:
-    """SHA-256 (hex, first 16 digits) of a configuration's canonical JSON: a run's identity within its cell."""
-    return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:16]
+    """SHA-256 (hex) of a configuration's canonical JSON: a run's identity within its cell.
+
+    Equals `mbrl_mujoco.config.config_hash(c)` for `config_to_dict(c)`, so runs written by `run` and by `bench`
+    recognise each other."""
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()
 
 
 def _json_default(value: Any) -> Any:

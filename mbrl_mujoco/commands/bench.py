@@ -1,0 +1,226 @@
+"""`mbrl-mujoco bench`: run the benchmark grid (tasks × models, seeds in lockstep) into the results store, resumably."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
+
+DEFAULT_RESULTS = "runs/results.db"
+EXECUTORS = ("local", "ray")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--envs", default="all", metavar="LIST|all",
+                        help="comma-separated tasks, or 'all' (default: all six)")
+    parser.add_argument("--models", default="all", metavar="LIST|all",
+                        help="comma-separated models, or 'all' (default: the five models and the oracle)")
+    parser.add_argument("--n-seeds", type=int, default=5, help="seeds per cell, run in lockstep (default: 5)")
+    parser.add_argument("--profile", default="paper", help="paper (full size) or quick (minutes on a laptop)")
+    parser.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
+    parser.add_argument("--device", default="auto", help="auto, cpu or cuda (default: auto)")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per seed (default: the profile's)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a configuration value in every cell, e.g. --set planner.n_sequences=100")
+    parser.add_argument("--executor", default="local", choices=EXECUTORS,
+                        help="local: a process pool on this machine (default); ray: one Ray task per cell")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local executor: worker processes (default: one per core, one on a GPU)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch threads per cell (default: cores / workers locally, 1 per Ray task)")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="join this Ray cluster ('auto' or host:port); default: start a local head on 127.0.0.1")
+    parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
+    parser.add_argument("--force", action="store_true", help="redo every cell, even finished ones")
+    # Tests inject a stand-in for the loop's run_cell as MODULE:FUNCTION (a picklable module-level function).
+    parser.add_argument("--cell-runner", default=None, help=argparse.SUPPRESS)
+
+
+def parse_names(text: str, valid: Sequence[str], what: str) -> list[str]:
+    """'a,b' → ['a', 'b'] checked against `valid` ('all' → every valid name); ValueError names the valid ones."""
+    text = text.strip()
+    if text == "all":
+        return list(valid)
+    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))
+    if not names:
+        raise ValueError(f"the list of {what}s is empty; give names separated by commas or 'all' "
+                         f"(valid {what}s: {', '.join(valid)})")
+    unknown = [name for name in names if name not in valid]
+    if unknown:
+        raise ValueError(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
+                         f"valid {what}s: {', '.join(valid)}")
+    return names
+
+
+def load_runner(spec: str | None) -> Callable:
+    from mbrl_mujoco.grid import default_runner
+
+    if spec is None:
+        return default_runner
+    module, _, name = spec.partition(":")
+    return getattr(import_module(module), name)
+
+
+def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Callable[[str, str], Any]:
+    """(env, model) → Cell, through the loop engineer's resolve_config."""
+    from mbrl_mujoco.config import config_hash, config_to_dict, resolve_config
+    from mbrl_mujoco.grid import Cell
+
+    seeds = tuple(range(args.n_seeds))
+
+    def resolve(env: str, model: str) -> Cell:
+        config = resolve_config(env, model, profile=args.profile, seeds=seeds, episodes=args.episodes,
+                                device=args.device, backend=args.backend, overrides=overrides)
+        return Cell(env=config.env, model=config.model.name, backend=config.backend, profile=config.profile,
+                    config=config, config_dict=config_to_dict(config), config_hash=config_hash(config),
+                    seeds=tuple(config.seeds), device=config.device, episodes=config.episodes)
+
+    return resolve
+
+
+def main(args: argparse.Namespace) -> int:
+    from mbrl_mujoco import grid
+    from mbrl_mujoco.config import parse_set
+    from mbrl_mujoco.models import MODEL_NAMES
+    from mbrl_mujoco.results import ResultsStore, StoreError
+    from mbrl_mujoco.tasks import TASK_NAMES
+
+    # Everything that can be wrong with the request is checked here, before any cell starts.
+    try:
+        envs = parse_names(args.envs, TASK_NAMES, "task")
+        models = parse_names(args.models, MODEL_NAMES, "model")
+        if args.n_seeds < 1:
+            raise ValueError(f"--n-seeds must be at least 1, got {args.n_seeds}")
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+        if args.threads is not None and args.threads < 1:
+            raise ValueError(f"--threads must be at least 1, got {args.threads}")
+        overrides = parse_set(args.overrides)
+        runner = load_runner(args.cell_runner)
+        cells = grid.make_cells(envs, models, config_resolver(args, overrides))
+        if args.executor == "ray":
+            grid.import_ray()
+        results = Path(args.results)
+        if args.results == DEFAULT_RESULTS:
+            results.parent.mkdir(parents=True, exist_ok=True)  # only the default folder is made for the user
+        store = ResultsStore(results)
+    except (ValueError, StoreError, RuntimeError) as err:
+        print(f"mbrl-mujoco bench: error: {err}", file=sys.stderr)
+        return 2
+
+    with store:
+        if args.executor == "ray":
+            executor = grid.RayExecutor(args.ray_address, threads=args.threads or 1)
+        else:
+            workers = args.workers or grid.default_workers(len(cells), cells[0].device)
+            threads = args.threads or max(1, grid.available_cores() // workers)
+            executor = grid.LocalExecutor(workers, threads)
+        try:
+            outcomes = grid.run_grid(store, cells, executor, runner=runner, force=args.force,
+                                     progress_factory=GridProgress)
+        except StoreError as err:
+            print(f"mbrl-mujoco bench: error: {err}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("\ninterrupted: finished episodes are stored; run the same command again to resume", file=sys.stderr)
+            return 130
+    print_summary(outcomes, store.path)
+    return 1 if any(outcome.status != "done" and outcome.status != "skipped" for outcome in outcomes) else 0
+
+
+class GridProgress:
+    """Cells done, running and left, with an estimate of the time remaining from the episodes still to run.
+
+    A tqdm bar over episodes on a terminal; plain lines (one per cell started and ended) otherwise, e.g. in logs.
+    """
+
+    def __init__(self, plan, stream=sys.stderr):
+        from tqdm import tqdm
+
+        self.stream = stream
+        self.left = len(plan.to_run)
+        self.running = 0
+        self.done = 0
+        self.failed = 0
+        self.total_episodes = sum(cell.episodes for cell in plan.to_run)
+        self.episodes_done = 0
+        self.t0 = time.perf_counter()
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+        self.bar = tqdm(total=self.total_episodes, unit="episode", file=stream, disable=not self.tty,
+                        dynamic_ncols=True, smoothing=0.05)
+        skipped = len(plan.done)
+        self._line(f"grid: {len(plan.to_run)} cells to run ({self.total_episodes} episodes)"
+                   + (f", {skipped} finished earlier and skipped" if skipped else ""))
+
+    def _status(self) -> str:
+        return (f"{self.done} done, {self.running} running, {self.left} left"
+                + (f", {self.failed} failed" if self.failed else "") + f", ETA {self._eta()}")
+
+    def _eta(self) -> str:
+        if self.episodes_done == 0:
+            return "?"
+        elapsed = time.perf_counter() - self.t0
+        return _duration(elapsed / self.episodes_done * (self.total_episodes - self.episodes_done))
+
+    def _line(self, text: str) -> None:
+        if self.tty:
+            self.bar.write(text, file=self.stream)
+        else:
+            print(text, file=self.stream, flush=True)
+
+    def cell_started(self, cell) -> None:
+        self.left -= 1
+        self.running += 1
+        self._line(f"[{self._status()}] started {cell.label}")
+        self.bar.set_postfix_str(self._status())
+
+    def episode_done(self, cell) -> None:
+        self.episodes_done += 1
+        self.bar.update(1)
+        self.bar.set_postfix_str(self._status(), refresh=False)
+
+    def cell_ended(self, cell, outcome) -> None:
+        self.running -= 1
+        if outcome.status == "failed":
+            self.failed += 1
+            cause = (outcome.error or "").strip().splitlines()[-1:] or ["?"]
+            self._line(f"[{self._status()}] FAILED {cell.label} after {_duration(outcome.seconds)}: {cause[0]}")
+        else:
+            self.done += 1
+            self._line(f"[{self._status()}] finished {cell.label} in {_duration(outcome.seconds)}")
+        # a failed cell's unrun episodes no longer count towards the time remaining
+        self.total_episodes -= cell.episodes - outcome.episodes
+        self.bar.total = self.total_episodes
+        self.bar.set_postfix_str(self._status())
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    if seconds < 60:
+        return f"{seconds}s"
+    if seconds < 3600:
+        return f"{seconds // 60}m{seconds % 60:02d}s"
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m"
+
+
+def print_summary(outcomes, path) -> None:
+    """One line per cell that ran or failed, then the counts."""
+    counts = {status: sum(o.status == status for o in outcomes) for status in ("done", "skipped", "failed", "interrupted")}
+    width = max((len(o.cell.label) for o in outcomes), default=10)
+    for outcome in outcomes:
+        if outcome.status == "skipped":
+            continue
+        line = f"  {outcome.cell.label:<{width}}  {outcome.status:<7}  {outcome.episodes:>4} episodes  {_duration(outcome.seconds):>7}"
+        if outcome.error:
+            line += "  " + outcome.error.strip().splitlines()[-1]
+        print(line)
+    print(f"bench: {counts['done']} cells run, {counts['skipped']} finished earlier, {counts['failed']} failed"
+          + (f", {counts['interrupted']} interrupted" if counts["interrupted"] else "") + f"; results in {path}")

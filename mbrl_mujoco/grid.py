@@ -1,0 +1,494 @@
+"""The benchmark grid: cells (task × model for one backend and profile, seeds in lockstep), what a store says is
+left to do, and two executors (a local process pool, Ray) whose workers send episode events back to the driver,
+which alone writes the results store.
+
+Resume: a cell whose latest run with the same configuration hash is `done` is skipped. A `running` run left by a
+killed driver, and a `failed` run, are deleted with their episodes and the cell is run again from episode 0 (a
+restart: the loop's model weights, replay buffers and random streams are not checkpointed, so continuing exactly
+is not possible). `force` redoes every cell.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue as queue_module
+import socket
+import threading
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Protocol, Sequence
+
+from mbrl_mujoco.events import BaseObserver, EpisodeEvent
+from mbrl_mujoco.results import ResultsStore, RunRecord, StoreError, StoreWriter
+
+CellRunner = Callable[[Any, list], None]
+"""`runner(config, observers)`: runs one cell, reporting to the observers (the loop's `run_cell`)."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of the grid with its resolved configuration.
+
+    `config` is what the runner receives (the loop's RunConfig); `config_dict` its JSON form as stored, and
+    `config_hash` its identity within the cell. `episodes` is the episode count, for progress estimates.
+    """
+
+    env: str
+    model: str
+    backend: str
+    profile: str
+    config: Any
+    config_dict: dict[str, Any]
+    config_hash: str
+    seeds: tuple[int, ...]
+    device: str
+    episodes: int
+
+    @property
+    def key(self) -> dict[str, str]:
+        return {"env": self.env, "model": self.model, "backend": self.backend, "profile": self.profile}
+
+    @property
+    def label(self) -> str:
+        return f"{self.env}/{self.model}"
+
+
+# -- what is left to do ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """What a store says about a grid: cells to run, cells already done, and stale runs to delete first."""
+
+    to_run: list[Cell]
+    done: list[Cell]
+    stale: list[RunRecord]
+
+
+def schedule(store: ResultsStore, cells: Sequence[Cell], *, force: bool = False) -> Schedule:
+    """Split `cells` into done (a finished run of the same config hash exists) and to run, with stale runs to drop.
+
+    A stale run is one of the same cell and hash that is `running` (left by a killed process), `failed`, or, with
+    `force`, `done`. Raises StoreError when a run of these cells is still being written by a live process here.
+    """
+    to_run, done, stale = [], [], []
+    for cell in cells:
+        runs = store.runs(config_hash=cell.config_hash, **cell.key)
+        for run in runs:
+            if run.status == "running" and _is_alive_elsewhere(run):
+                raise StoreError(
+                    f"cell {cell.label} is being written by another process (pid {run.pid} on {run.host}) "
+                    f"in {store.path}; wait for it or stop it first"
+                )
+        finished = [run for run in runs if run.status == "done"]
+        if finished and not force:
+            done.append(cell)
+            stale.extend(run for run in runs if run.status != "done")
+        else:
+            to_run.append(cell)
+            stale.extend(runs)
+    return Schedule(to_run=to_run, done=done, stale=stale)
+
+
+def _is_alive_elsewhere(run: RunRecord) -> bool:
+    """Whether a 'running' run's writer is a live process on this host other than us."""
+    if run.host != socket.gethostname() or run.pid is None or run.pid == os.getpid():
+        return False
+    try:
+        os.kill(run.pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return _is_our_command(run.pid)
+
+
+def _is_our_command(pid: int) -> bool:
+    """Whether `pid` is an mbrl-mujoco process (a pid reused by an unrelated program does not block a resume)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            cmdline = f.read().replace(b"\0", b" ")
+    except OSError:
+        return True  # no /proc: assume the worst
+    return b"mbrl" in cmdline
+
+
+# -- messages from workers to the driver ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Message:
+    """What a worker tells the driver about cell `index`: kind ∈ {start, episode, end}.
+
+    `episode` carries the EpisodeEvent (with `timing["wall"]` measured in the worker); `end` carries the error
+    text (None when the cell finished).
+    """
+
+    index: int
+    kind: str
+    event: EpisodeEvent | None = None
+    error: str | None = None
+    time: float = field(default_factory=time.time)
+
+
+class _Forwarder(BaseObserver):
+    """The observer a worker hands to the runner: forwards each event to the driver through `put`."""
+
+    def __init__(self, index: int, put: Callable[[Message], None]):
+        self.index = index
+        self.put = put
+        self.started = False
+        self.ended = False
+        self._last = time.perf_counter()
+
+    def on_run_start(self, config: dict[str, Any] | None = None, seeds: list[int] | None = None) -> None:
+        if not self.started:
+            self.started = True
+            self._last = time.perf_counter()
+            self.put(Message(self.index, "start"))
+
+    def on_episode(self, event: EpisodeEvent) -> None:
+        self.on_run_start()
+        now = time.perf_counter()
+        timing = dict(event.timing)
+        timing.setdefault("wall", now - self._last)
+        self._last = now
+        self.put(Message(self.index, "episode", event=EpisodeEvent(event.episode, event.returns, event.diagnostics, timing)))
+
+    def on_run_end(self, error: BaseException | None) -> None:
+        if isinstance(error, KeyboardInterrupt):
+            return  # an interrupted cell stays 'running' in the store and restarts on the next run
+        self.on_run_start()
+        if not self.ended:
+            self.ended = True
+            self.put(Message(self.index, "end", error=_format_error(error)))
+
+
+def _format_error(error: BaseException | None) -> str | None:
+    if error is None:
+        return None
+    return "".join(traceback.format_exception(type(error), error, error.__traceback__)).strip()
+
+
+def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message], None]) -> None:
+    """Run one cell in this process, forwarding its events; a failure is reported (and recorded), never raised."""
+    forwarder = _Forwarder(index, put)
+    forwarder.on_run_start()
+    try:
+        runner(cell.config, [forwarder])
+    except KeyboardInterrupt:
+        raise
+    except BaseException as err:  # noqa: BLE001  every failure of a cell is the cell's result
+        forwarder.on_run_end(err)
+    else:
+        forwarder.on_run_end(None)
+
+
+def default_runner(config: Any, observers: list) -> None:
+    """The real cell runner: the loop's `run_cell` (imported here so that workers import it, not the driver)."""
+    from mbrl_mujoco.loop import run_cell
+
+    run_cell(config, observers)
+
+
+def set_threads(threads: int) -> None:
+    """Limit this process's math libraries to `threads` threads (workers × threads ≈ cores)."""
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[name] = str(threads)
+    try:
+        import torch
+    except ImportError:
+        return
+    torch.set_num_threads(threads)
+
+
+# -- executors -----------------------------------------------------------------------------------------------------
+
+
+class Executor(Protocol):
+    """Runs cells somewhere and hands every worker message to `report`, in the driver process."""
+
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None: ...
+
+
+def available_cores() -> int:
+    """CPU cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def default_workers(n_cells: int, device: str, cores: int | None = None) -> int:
+    """Worker processes for a local grid: one per core (the seeds batch inside a cell), one in all on a GPU."""
+    cores = cores or available_cores()
+    if device.startswith("cuda"):
+        return 1  # cells on one GPU would contend for its memory; the seed batch already fills it
+    return max(1, min(n_cells, cores))
+
+
+class LocalExecutor:
+    """A pool of `workers` processes on this machine (spawned, one fresh process per cell, `threads` torch threads
+    each). Events come back through a multiprocessing queue. A worker whose process dies (killed, out of memory)
+    has its cell recorded as failed with the exit code; a worker notices a dead driver and exits."""
+
+    def __init__(self, workers: int, threads: int):
+        if workers < 1:
+            raise ValueError(f"--workers must be at least 1, got {workers}")
+        if threads < 1:
+            raise ValueError(f"threads per worker must be at least 1, got {threads}")
+        self.workers = workers
+        self.threads = threads
+
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
+        ctx = mp.get_context("spawn")  # torch and mujoco are not fork-safe once threads exist
+        messages = ctx.Queue()
+        pending = deque(enumerate(cells))
+        active: dict[int, mp.process.BaseProcess] = {}
+        ended: set[int] = set()
+
+        def handle(message: Message) -> None:
+            if message.kind == "end":
+                ended.add(message.index)
+            report(message)
+
+        try:
+            while pending or active:
+                while pending and len(active) < self.workers:
+                    index, cell = pending.popleft()
+                    process = ctx.Process(
+                        target=_local_worker, args=(index, cell, runner, messages, self.threads, os.getpid()),
+                        name=f"mbrl-cell-{cell.label}", daemon=True,
+                    )
+                    process.start()
+                    active[index] = process
+                try:
+                    handle(messages.get(timeout=0.2))
+                except queue_module.Empty:
+                    pass
+                for index, process in list(active.items()):
+                    if process.is_alive():
+                        continue
+                    process.join()
+                    _drain(messages, handle)  # its last messages may still be in the pipe
+                    if index not in ended:
+                        handle(Message(index, "end", error=f"worker process died (exit code {process.exitcode}) "
+                                                          "before the cell finished"))
+                    del active[index]
+        finally:
+            for process in active.values():
+                process.terminate()
+            for process in active.values():
+                process.join(timeout=5)
+
+
+def _drain(messages, handle: Callable[[Message], None]) -> None:
+    while True:
+        try:
+            handle(messages.get(timeout=0.05))
+        except queue_module.Empty:
+            return
+
+
+def _local_worker(index: int, cell: Cell, runner: CellRunner, messages, threads: int, driver_pid: int) -> None:
+    _exit_with_driver(driver_pid)
+    set_threads(threads)
+    try:
+        run_one(index, cell, runner, messages.put)
+    except KeyboardInterrupt:
+        pass
+    messages.close()
+    messages.join_thread()  # flush before the process exits, so the driver sees the end message
+
+
+def _exit_with_driver(driver_pid: int) -> None:
+    """Exit this worker when the driver dies (e.g. SIGKILL, which leaves no chance to stop the workers)."""
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != driver_pid:
+                os._exit(3)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="driver-watch", daemon=True).start()
+
+
+class RayExecutor:
+    """Each cell a Ray task (`num_cpus` = `threads`, `num_gpus` = 1 when the cell's device is cuda).
+
+    Episodes stream back to the driver through a Ray queue actor as they finish, so the driver commits each one as
+    it happens, as with the local executor; an interrupted driver loses only the episodes in flight, and its cells,
+    left `running`, restart on the next run. `address` joins an existing cluster ("auto" or host:port); without it
+    (and without a Ray already initialised in this process) a local head is started, bound to 127.0.0.1, dashboard off.
+    """
+
+    def __init__(self, address: str | None, threads: int = 1, num_cpus: int | None = None):
+        self.address = address
+        self.threads = threads
+        self.num_cpus = num_cpus
+        self.ray = import_ray()
+
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
+        ray = self.ray
+        started_here = False
+        if not ray.is_initialized():
+            if self.address:
+                ray.init(address=self.address, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(
+                    num_cpus=self.num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
+                    log_to_driver=False,
+                )
+            started_here = True
+        from ray.util.queue import Empty, Queue
+
+        messages = Queue(actor_options={"num_cpus": 0})
+        task = ray.remote(_ray_worker)
+        refs = {}
+        for index, cell in enumerate(cells):
+            gpus = 1 if cell.device.startswith("cuda") else 0
+            ref = task.options(num_cpus=self.threads, num_gpus=gpus, max_retries=0).remote(
+                index, cell, runner, messages, self.threads
+            )
+            refs[ref] = index
+        ended: set[int] = set()
+
+        def handle(message: Message) -> None:
+            if message.kind == "end":
+                ended.add(message.index)
+            report(message)
+
+        try:
+            while refs:
+                try:
+                    handle(messages.get(timeout=0.2))
+                except Empty:
+                    pass
+                finished, _ = ray.wait(list(refs), num_returns=len(refs), timeout=0)
+                for ref in finished:
+                    index = refs.pop(ref)
+                    while True:  # what the task put before returning
+                        try:
+                            handle(messages.get(timeout=0.05))
+                        except Empty:
+                            break
+                    if index not in ended:
+                        try:
+                            ray.get(ref)
+                            error = "the Ray task returned without reporting the end of its cell"
+                        except Exception as err:  # noqa: BLE001  a lost worker or node
+                            error = f"Ray task failed: {type(err).__name__}: {err}"
+                        handle(Message(index, "end", error=error))
+        finally:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            ray.kill(messages.actor)
+            if started_here:
+                ray.shutdown()
+
+
+def _ray_worker(index: int, cell: Cell, runner: CellRunner, messages, threads: int) -> None:
+    set_threads(threads)
+    run_one(index, cell, runner, messages.put)
+
+
+def import_ray():
+    """Ray, imported on demand: it is an optional extra."""
+    try:
+        import ray
+    except ImportError as err:
+        raise RuntimeError(
+            "--executor ray needs Ray, an optional extra: pip install 'mbrl-mujoco[ray]' (or pip install ray)"
+        ) from err
+    return ray
+
+
+# -- the driver ----------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class CellOutcome:
+    """How one cell of this grid run ended."""
+
+    cell: Cell
+    status: str  # done, failed, skipped (finished earlier), or interrupted
+    episodes: int = 0
+    seconds: float = 0.0
+    error: str | None = None
+
+
+class Driver:
+    """Receives worker messages and writes them to the store (the only writer), tracking progress."""
+
+    def __init__(self, store: ResultsStore, cells: Sequence[Cell], progress: Any | None = None):
+        self.store = store
+        self.cells = list(cells)
+        self.progress = progress
+        self.writers: dict[int, StoreWriter] = {}
+        self.outcomes = {i: CellOutcome(cell, "interrupted") for i, cell in enumerate(self.cells)}
+        self._started: dict[int, float] = {}
+
+    def report(self, message: Message) -> None:
+        index, cell = message.index, self.cells[message.index]
+        outcome = self.outcomes[index]
+        if message.kind == "start":
+            writer = StoreWriter(
+                self.store, cell.config_dict, cell.seeds, cell=cell.key, config_hash=cell.config_hash, device=cell.device
+            )
+            writer.on_run_start()
+            self.writers[index] = writer
+            self._started[index] = time.perf_counter()
+            if self.progress:
+                self.progress.cell_started(cell)
+        elif message.kind == "episode":
+            self.writers[index].on_episode(message.event)
+            outcome.episodes += 1
+            if self.progress:
+                self.progress.episode_done(cell)
+        elif message.kind == "end":
+            if index not in self.writers:  # died before it could say it started
+                self.report(Message(index, "start"))
+            self.writers.pop(index).on_run_end(message.error)
+            outcome.status = "failed" if message.error is not None else "done"
+            outcome.error = message.error
+            outcome.seconds = time.perf_counter() - self._started.pop(index)
+            if self.progress:
+                self.progress.cell_ended(cell, outcome)
+        else:
+            raise ValueError(f"unknown worker message kind {message.kind!r}")
+
+
+def run_grid(
+    store: ResultsStore,
+    cells: Sequence[Cell],
+    executor: Executor,
+    *,
+    runner: CellRunner = default_runner,
+    force: bool = False,
+    progress_factory: Callable[[Schedule], Any] | None = None,
+) -> list[CellOutcome]:
+    """Run what `store` says is left of `cells` on `executor`; returns one outcome per cell (skipped ones too)."""
+    plan = schedule(store, cells, force=force)
+    store.delete_runs(run.id for run in plan.stale)
+    progress = progress_factory(plan) if progress_factory else None
+    driver = Driver(store, plan.to_run, progress)
+    try:
+        if plan.to_run:
+            executor.run(plan.to_run, runner, driver.report)
+    finally:
+        if progress:
+            progress.close()
+    skipped = [CellOutcome(cell, "skipped") for cell in plan.done]
+    return skipped + [driver.outcomes[i] for i in range(len(plan.to_run))]
+
+
+def make_cells(
+    envs: Iterable[str],
+    models: Iterable[str],
+    resolve: Callable[[str, str], Cell],
+) -> list[Cell]:
+    """Every (env, model) cell, resolved; models vary fastest so that a task's models finish together."""
+    return [resolve(env, model) for env in envs for model in models]

@@ -1,0 +1,328 @@
+"""The benchmark grid: resume after a hard kill, failures recorded, bad input refused before any work, Ray = local."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mbrl_mujoco import grid
+from mbrl_mujoco.cli import main as cli_main
+from mbrl_mujoco.commands.bench import parse_names
+from mbrl_mujoco.events import EpisodeEvent
+from mbrl_mujoco.models import MODEL_NAMES
+from mbrl_mujoco.results import ResultsStore, StoreError
+from mbrl_mujoco.tasks import TASK_NAMES
+
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+
+
+# -- a stand-in for the loop's run_cell: deterministic returns, optional delay and failure --------------------------
+
+
+def fake_return(env: str, model: str, seed: int, episode: int) -> float:
+    return -float(zlib.crc32(f"{env}/{model}/{seed}/{episode}".encode()) % 10_000) / 10.0
+
+
+def fake_runner(config, observers) -> None:
+    """Reports `config.episodes` episodes of made-up returns; FAKE_DELAY seconds each; FAKE_FAIL='env/model' fails."""
+    from mbrl_mujoco.config import config_to_dict
+
+    seeds = list(config.seeds)
+    for observer in observers:
+        observer.on_run_start(config_to_dict(config), seeds)
+    for episode in range(config.episodes):
+        if os.environ.get("FAKE_FAIL") == f"{config.env}/{config.model.name}" and episode == 1:
+            raise FloatingPointError("model diverged: NaN in the training loss")
+        time.sleep(float(os.environ.get("FAKE_DELAY", "0")))
+        returns = np.array([fake_return(config.env, config.model.name, s, episode) for s in seeds])
+        event = EpisodeEvent(
+            episode=episode, returns=returns,
+            diagnostics={"one_step_mse": np.full(len(seeds), 0.1 * episode)},
+            timing={"planning": 0.01, "training": 0.02, "simulation": 0.003},
+        )
+        for observer in observers:
+            observer.on_episode(event)
+    for observer in observers:
+        observer.on_run_end(None)
+
+
+def bench_args(results: Path, *extra: str, envs="pendulum,reacher", models="det_nn,oracle", episodes=3) -> list[str]:
+    return ["bench", "--envs", envs, "--models", models, "--n-seeds", "2", "--profile", "quick", "--device", "cpu",
+            "--set", f"episodes={episodes}", "--results", str(results), *extra]
+
+
+def fake_env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
+    env.update(extra)
+    return env
+
+
+def episodes_of(path: Path) -> list[tuple]:
+    with sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True) as conn:
+        return conn.execute(
+            "SELECT r.env, r.model, e.seed, e.episode, e.return FROM episodes e JOIN runs r ON r.id = e.run_id"
+            " ORDER BY r.env, r.model, e.seed, e.episode"
+        ).fetchall()
+
+
+def runs_of(path: Path) -> list[tuple]:
+    with sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True) as conn:
+        return conn.execute("SELECT id, env, model, status, started_at FROM runs ORDER BY id").fetchall()
+
+
+# -- the grid API with the fake runner --------------------------------------------------------------------------
+
+
+def test_grid_runs_every_cell_and_records_a_failure(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("FAKE_FAIL", "reacher/det_nn")
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    db = tmp_path / "r.db"
+    code = cli_main(bench_args(db, "--workers", "2", "--cell-runner", "test_bench:fake_runner"))
+    assert code == 1  # one cell failed
+    out = capsys.readouterr()
+    assert "1 failed" in out.out and "model diverged" in out.out
+    with ResultsStore(db, readonly=True) as store:
+        status = {(r.env, r.model): r.status for r in store.runs()}
+        assert status == {("pendulum", "det_nn"): "done", ("pendulum", "oracle"): "done",
+                          ("reacher", "det_nn"): "failed", ("reacher", "oracle"): "done"}
+        failed = store.runs(status="failed")[0]
+        assert "FloatingPointError: model diverged" in failed.error
+        assert store.episode_count(failed.id) == 2  # episode 0 of both seeds, committed before the failure
+        done = store.runs(env="pendulum", model="det_nn")[0]
+        eps = store.episodes(done.id)
+        expected = [[fake_return("pendulum", "det_nn", s, e) for e in range(3)] for s in (0, 1)]
+        np.testing.assert_array_equal(eps.returns, expected)
+        assert done.time_planning == pytest.approx(0.03) and done.time_wall > 0
+
+    # Re-running retries the failed cell only; the finished ones keep their rows.
+    before = {r[0]: r for r in runs_of(db) if r[3] == "done"}
+    monkeypatch.delenv("FAKE_FAIL")
+    assert cli_main(bench_args(db, "--workers", "2", "--cell-runner", "test_bench:fake_runner")) == 0
+    after = runs_of(db)
+    assert all(before[i] in after for i in before)
+    assert [r[3] for r in after] == ["done"] * 4
+    rows = episodes_of(db)
+    assert len(rows) == len(set(r[:4] for r in rows)) == 4 * 2 * 3
+
+
+def test_force_redoes_everything(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    db = tmp_path / "r.db"
+    args = bench_args(db, "--workers", "1", "--cell-runner", "test_bench:fake_runner", envs="pendulum", models="det_nn")
+    assert cli_main(args) == 0
+    first = runs_of(db)
+    assert cli_main(args) == 0
+    assert runs_of(db) == first  # finished: skipped
+    assert cli_main(args + ["--force"]) == 0
+    second = runs_of(db)
+    assert len(second) == 1 and second[0][0] != first[0][0]
+    assert len(episodes_of(db)) == 2 * 3
+
+
+def test_changed_configuration_is_a_new_run(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    db = tmp_path / "r.db"
+    base = bench_args(db, "--workers", "1", "--cell-runner", "test_bench:fake_runner", envs="pendulum", models="det_nn")
+    assert cli_main(base) == 0
+    assert cli_main(base + ["--set", "planner.n_sequences=50"]) == 0
+    assert [r[3] for r in runs_of(db)] == ["done", "done"]  # both configurations kept
+
+
+def test_worker_that_dies_is_recorded_and_the_grid_goes_on(tmp_path):
+    db = tmp_path / "r.db"
+    cells = _cells(["pendulum", "reacher"], ["det_nn"])
+    with ResultsStore(db) as store:
+        outcomes = grid.run_grid(store, cells, grid.LocalExecutor(2, 1), runner=_dying_runner)
+        by_env = {o.cell.env: o for o in outcomes}
+        assert by_env["pendulum"].status == "failed" and "exit code 9" in by_env["pendulum"].error
+        assert by_env["reacher"].status == "done"
+        assert {r.env: r.status for r in store.runs()} == {"pendulum": "failed", "reacher": "done"}
+
+
+def _dying_runner(config, observers) -> None:
+    if config.env == "pendulum":
+        os._exit(9)  # as if killed by the OOM killer
+    fake_runner(config, observers)
+
+
+def _cells(envs, models, episodes=3):
+    from mbrl_mujoco.commands.bench import config_resolver
+    from argparse import Namespace
+
+    args = Namespace(n_seeds=2, profile="quick", episodes=None, device="cpu", backend="mujoco")
+    return grid.make_cells(envs, models, config_resolver(args, {"episodes": str(episodes)}))
+
+
+# -- resume under a hard kill -------------------------------------------------------------------------------------
+
+
+def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
+    """SIGKILL the driver mid-cell; the rerun keeps finished cells, restarts the interrupted one, and the table
+    equals that of an uninterrupted run."""
+    killed, clean = tmp_path / "killed.db", tmp_path / "clean.db"
+    runner = ["--cell-runner", "test_bench:fake_runner", "--workers", "1"]
+    cmd = [sys.executable, "-m", "mbrl_mujoco", *bench_args(killed, *runner, episodes=4)]
+    env = fake_env(FAKE_DELAY="0.3")
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        # wait until one cell is done and the next has stored at least one episode, then kill mid-cell
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            if killed.exists():
+                try:
+                    runs = runs_of(killed)
+                    rows = episodes_of(killed)
+                except sqlite3.OperationalError:
+                    runs, rows = [], []
+                running = [r for r in runs if r[3] == "running"]
+                if any(r[3] == "done" for r in runs) and running and any(
+                    (row[0], row[1]) == running[0][1:3] for row in rows
+                ):
+                    break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the grid never got to a second cell: " + proc.communicate(timeout=5)[0].decode())
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    before = runs_of(killed)
+    finished_before = [r for r in before if r[3] == "done"]
+    assert [r[3] for r in before].count("running") == 1
+
+    out = subprocess.run(cmd, env=fake_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    after = runs_of(killed)
+    assert all(r in after for r in finished_before)  # finished cells were not re-run
+    assert [r[3] for r in after] == ["done"] * 4
+    rows = episodes_of(killed)
+    assert len(rows) == len({r[:4] for r in rows}) == 4 * 2 * 4  # every (cell, seed, episode) exactly once
+
+    subprocess.run([sys.executable, "-m", "mbrl_mujoco", *bench_args(clean, *runner, episodes=4)],
+                   env=fake_env(), cwd=tmp_path, capture_output=True, check=True, timeout=120)
+    assert rows == episodes_of(clean)
+    tables = [
+        subprocess.run([sys.executable, "-m", "mbrl_mujoco", "table", "--results", str(db), "--format", "json"],
+                       capture_output=True, text=True, check=True).stdout
+        for db in (killed, clean)
+    ]
+    assert tables[0] == tables[1]
+
+
+# -- bad input: refused before any work, and never damaging a store ------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--envs", "pendulum,walker", "unknown task 'walker'; valid tasks: " + ", ".join(TASK_NAMES)),
+        ("--models", "det_nn,bnn", "unknown model 'bnn'; valid models: " + ", ".join(MODEL_NAMES)),
+        ("--envs", " , ", "the list of tasks is empty"),
+        ("--models", "", "the list of models is empty"),
+    ],
+)
+def test_bad_lists_fail_before_any_work(tmp_path, capsys, option, value, message):
+    db = tmp_path / "r.db"
+    argv = bench_args(db, "--cell-runner", "test_bench:fake_runner")
+    argv[argv.index(option) + 1] = value
+    assert cli_main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not db.exists()
+
+
+def test_parse_names():
+    assert parse_names("all", TASK_NAMES, "task") == list(TASK_NAMES)
+    assert parse_names(" reacher , pendulum,reacher", TASK_NAMES, "task") == ["reacher", "pendulum"]
+
+
+def test_bad_store_paths_fail_before_any_work(tmp_path, capsys):
+    argv = lambda db: bench_args(db, "--cell-runner", "test_bench:fake_runner")  # noqa: E731
+    assert cli_main(argv(tmp_path / "missing" / "r.db")) == 2
+    assert f"folder {tmp_path / 'missing'} does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists()
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("running as a user who can write anywhere")
+        assert cli_main(argv(locked / "r.db")) == 2
+        assert "is not writable" in capsys.readouterr().err
+    finally:
+        locked.chmod(0o700)
+
+
+@pytest.mark.parametrize("kind", ["corrupt", "foreign", "version", "empty"])
+def test_bad_store_files_are_refused_and_left_untouched(tmp_path, capsys, kind):
+    db = tmp_path / "r.db"
+    if kind == "corrupt":
+        db.write_bytes(b"SQLite format 3\x00" + bytes(range(256)) * 8)
+    elif kind == "empty":
+        db.write_bytes(b"")
+    elif kind == "foreign":
+        with sqlite3.connect(db) as conn:
+            conn.execute("CREATE TABLE runs (x)")
+            conn.execute("CREATE TABLE episodes (y)")
+        conn.close()
+    else:
+        ResultsStore(db).close()
+        with sqlite3.connect(db) as conn:
+            conn.execute("PRAGMA user_version = 99")
+        conn.close()
+    before = db.read_bytes()
+    assert cli_main(bench_args(db, "--cell-runner", "test_bench:fake_runner")) == 2
+    err = capsys.readouterr().err
+    expected = {"corrupt": "not a results store", "empty": "empty file", "foreign": "not an mbrl-mujoco results store",
+                "version": "schema version 99"}[kind]
+    assert expected in err
+    assert db.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.db"]  # no journal or WAL left beside it
+    with pytest.raises(StoreError, match=expected):
+        ResultsStore(db, readonly=True)
+    assert db.read_bytes() == before
+
+
+def test_bad_override_fails_before_any_work(tmp_path, capsys):
+    db = tmp_path / "r.db"
+    assert cli_main(bench_args(db, "--set", "planner.no_such_thing=3", "--cell-runner", "test_bench:fake_runner")) == 2
+    assert "unknown setting 'planner.no_such_thing'" in capsys.readouterr().err
+    assert not db.exists()
+
+
+def test_a_live_writer_blocks_a_second_bench(tmp_path):
+    db = tmp_path / "r.db"
+    cell = _cells(["pendulum"], ["det_nn"])[0]
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"], env=fake_env())
+    try:
+        with ResultsStore(db) as store:
+            run_id = store.start_run(cell=cell.key, config=cell.config_dict, seeds=cell.seeds, config_hash=cell.config_hash)
+            store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (other.pid, run_id))
+            # the other pid is a python process but not an mbrl-mujoco one: a reused pid does not block
+            assert grid.schedule(store, [cell]).to_run == [cell]
+            store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (os.getpid(), run_id))
+            assert grid.schedule(store, [cell]).to_run == [cell]  # our own pid: a leftover, not a live writer
+        live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", "mbrl-mujoco", "bench"])
+        try:
+            with ResultsStore(db) as store:
+                store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (live.pid, run_id))
+                with pytest.raises(StoreError, match=f"being written by another process \\(pid {live.pid}"):
+                    grid.schedule(store, [cell])
+        finally:
+            live.kill()
+            live.wait()
+    finally:
+        other.kill()
+        other.wait()
