@@ -60,7 +60,8 @@ def _width(text: str) -> int:
 def _table(rows: list[dict]) -> str:
     cells = [list(_COLUMNS.values())]
     for row in rows:
-        text = {k: str(v) for k, v in row.items()} | {"dt": f"{row['dt']:g}", "act_low": _box_text(row["act_low"], row["act_high"])}
+        text = {k: str(v) for k, v in row.items()}
+        text |= {"dt": f"{row['dt']:g}", "act_low": _box_text(row["act_low"], row["act_high"])}
         cells.append([text[k] for k in _COLUMNS])
     widths = [max(_width(line[i]) for line in cells) for i in range(len(_COLUMNS))]
     lines = ["| " + " | ".join(c + " " * (w - _width(c)) for c, w in zip(line, widths)) + " |" for line in cells]
