@@ -288,3 +288,19 @@ def test_toy_exercises_warm_start_and_lagging_sensors():
     mujoco.mj_setState(task.model, fresh, sim.get_state()[0, sim.layout.physics], mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(task.model, fresh)
     assert not np.array_equal(fresh.sensordata, data.sensordata)  # recomputed sensors differ from step()'s
+
+
+def test_rollout_applies_the_pendulums_speed_clip_exactly():
+    task = task_or_skip("pendulum")
+    sim = MujocoSim(task, 4, nthread=2)
+    sim.reset([np.random.default_rng(k) for k in range(4)])
+    states = sim.get_state()
+    states[:, sim.layout.qpos] = [[1.5], [-1.5], [0.5], [3.0]]  # tipped over, and fast: the clip must act
+    states[:, sim.layout.qvel] = [[7.5], [-7.5], [7.9], [0.0]]
+    actions = np.repeat(np.array([[2.0], [-2.0], [2.0], [2.0]])[:, None, :], 10, axis=1)
+    rolled = sim.rollout(states, actions)
+    np.testing.assert_array_equal(rolled, sim._rollout_reference(states, actions))
+    speed = rolled[..., task.obs.theta_dot]
+    assert np.abs(speed).max() == task.max_speed and (np.abs(speed) == task.max_speed).sum() > 3
+    sim.set_state(states)
+    np.testing.assert_array_equal(np.stack([sim.step(actions[:, t]) for t in range(10)], axis=1), rolled)
