@@ -1,0 +1,53 @@
+"""`mbrl-mujoco tasks`: the task table and its JSON form."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mbrl_mujoco.cli import main
+from mbrl_mujoco.tasks import TASK_NAMES, get_task
+
+FIELDS = {"name", "gym_id", "obs_dim", "act_dim", "act_low", "act_high", "dt", "horizon", "episodes", "reward_formula"}
+
+
+def test_table_names_every_task(capsys):
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    lines = out.strip().splitlines()
+    assert lines[0].startswith("| task") and set(lines[1]) <= {"|", "-", " "}
+    rows = {line.split("|")[1].strip(): line for line in lines[2:]}
+    assert set(rows) == set(TASK_NAMES)
+    pendulum = [cell.strip() for cell in rows["pendulum"].split("|")[1:-1]]
+    assert pendulum[2:8] == ["3", "1", "[-2, 2]", "0.05", "200", "50"]
+
+
+def test_json_has_the_fields_and_the_tasks_values(capsys):
+    assert main(["tasks", "--format", "json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [row["name"] for row in rows] == list(TASK_NAMES)
+    for row in rows:
+        assert set(row) == FIELDS
+        task = get_task(row["name"])
+        assert (row["obs_dim"], row["act_dim"], row["horizon"], row["episodes"]) == (
+            task.obs_dim, task.act_dim, task.horizon, task.episodes,
+        )  # fmt: skip
+        assert row["act_low"] == task.act_low.tolist() and row["act_high"] == task.act_high.tolist()
+        assert row["dt"] == pytest.approx(task.dt, rel=1e-12) and row["reward_formula"] == task.reward_formula
+
+
+def test_real_command_line():
+    result = subprocess.run(
+        [sys.executable, "-m", "mbrl_mujoco", "tasks", "--format", "json"], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert {row["name"] for row in json.loads(result.stdout)} == set(TASK_NAMES)
+
+
+def test_bad_format_is_rejected(capsys):
+    with pytest.raises(SystemExit):
+        main(["tasks", "--format", "yaml"])
+    assert "invalid choice: 'yaml'" in capsys.readouterr().err
