@@ -1,10 +1,10 @@
 <!-- Half cheetah: a planar two-legged runner (torso with head, back and front thigh, shin and foot).
 
-     Physics match gymnasium's HalfCheetah-v5 (capsule sizes, total mass 14 kg spread by geom volume, i.e. density 660.88 kg/m³, per-joint
+     Physics match gymnasium's HalfCheetah-v5 (capsule sizes, total mass 14 kg spread by geom volume, per-joint
      stiffness, damping and ranges, armature 0.1, soft joint limits, contact solref/solimp, friction 0.4,
-     gears 120/90/60/120/60/30, Euler at 10 ms): tests/test_tasks_locomotion.py compares the compiled constants and
-     200-step trajectories. Only the torso's geoms and the feet/shins touch the floor: the robot's own geoms have
-     conaffinity 0, so they never collide with each other, only with the floor (conaffinity 1).
+     gears 120/90/60/120/60/30, Euler at 10 ms): tests/test_tasks_locomotion.py compares the compiled constants
+     and state-synced trajectories. Every geom of the robot can touch the floor and none touches another: the
+     robot's geoms have contype 1 and conaffinity 0, the floor conaffinity 1.
      The root is three joints in the x-z plane: rootx and rootz slide (both start at 0, so qpos[rootz] is the
      torso's height change from 0.7), rooty hinges. Angles are in radians.
      The look (materials, light) comes from common.xml and carries no physics.
@@ -17,10 +17,10 @@
   <default>
     <joint type="hinge" axis="0 1 0" armature="0.1" damping="0.01" stiffness="8"
            solreflimit="0.02 1" solimplimit="0 0.8 0.03"/>
-    <!-- gymnasium scales the model to 14 kg with the deprecated settotalmass; the same masses come from the density
-         14 kg / 0.0211837... m³ (the geoms' total volume), which mujoco 3.3+ no longer warns about. -->
-    <geom type="capsule" size="0.046" density="660.8849500774735" contype="1" conaffinity="0" condim="3" friction="0.4 0.1 0.1"
-          solref="0.02 1" solimp="0 0.8 0.01" material="body"/>
+    <!-- gymnasium scales its model to 14 kg with settotalmass, which mujoco 4 deprecates (a warning at every
+         load); the density 14 kg / 0.0211837 m³ (the geoms' total volume) gives the same masses and inertias. -->
+    <geom type="capsule" size="0.046" density="660.8849500774735" contype="1" conaffinity="0" condim="3"
+          friction="0.4 0.1 0.1" solref="0.02 1" solimp="0 0.8 0.01" material="body"/>
     <motor ctrlrange="-1 1"/>
     <default class="root">
       <joint armature="0" damping="0" stiffness="0" limited="false"/>

@@ -45,7 +45,8 @@ def fresh_reacher_tip(env) -> np.ndarray:
 
 def assert_obs_match(name: str, ours: np.ndarray, theirs: np.ndarray, env, *, rtol: float, step: int) -> None:
     if name == "reacher":
-        np.testing.assert_allclose(ours[REACHER_TIP], fresh_reacher_tip(env), rtol=0, atol=1e-12, err_msg=f"step {step}")
+        fresh = fresh_reacher_tip(env)
+        np.testing.assert_allclose(ours[REACHER_TIP], fresh, rtol=0, atol=1e-12, err_msg=f"step {step}")
         assert np.abs(ours[REACHER_TIP] - theirs[REACHER_TIP]).max() < REACHER_TIP_LAG
         keep = [i for i in range(len(ours)) if i not in REACHER_TIP]
         ours, theirs = ours[keep], theirs[keep]
@@ -89,6 +90,11 @@ def test_model_constants_equal_gymnasium(name):
         np.testing.assert_allclose(getattr(ours, field), getattr(theirs, field), rtol=1e-14, atol=1e-15, err_msg=field)
     for field in OPTION_FIELDS:
         np.testing.assert_array_equal(getattr(ours.opt, field), getattr(theirs.opt, field), err_msg=f"opt.{field}")
+
+
+def test_half_cheetah_weighs_14_kg():
+    """gymnasium's settotalmass="14", which our model writes as a density."""
+    assert get_task("half_cheetah").model.body_mass.sum() == pytest.approx(14.0, rel=1e-14)
 
 
 @pytest.mark.parametrize("name", TASKS)
@@ -316,8 +322,8 @@ def test_reward_keeps_dtype_and_gradient(name):
 
 def test_hopper_standing_costs_nothing_but_literal_height_punishes_it():
     """Standing still: h = 0 in the default variant; the literal reading costs 3·1.25² per step."""
-    obs = torch.tensor(get_task("hopper").observation(*get_task("hopper").reset_state(np.random.default_rng(0)), np.zeros(0)))
-    obs[1:], obs[0] = 0.0, 1.25
+    obs = torch.zeros(11, dtype=torch.float64)
+    obs[0] = 1.25
     zero = torch.zeros(3, dtype=torch.float64)
     terms = {mode: get_task("hopper", height_mode=mode).reward_terms(obs, zero)["height"].item()
              for mode in ("relative", "mbbl", "literal")}  # fmt: skip
