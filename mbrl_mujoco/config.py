@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+import hashlib
+import json
+import math
+import types
+import typing
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
 
 # The paper's Table 4: hidden layers of the NN-based models, per task, as (layers, width).
 PAPER_HIDDEN: dict[str, dict[str, tuple[int, int]]] = {
@@ -59,3 +66,383 @@ class PlannerConfig:
     epsilon: float = 0.01
     n_explore_candidates: int = 50
     n_runners_up: int = 3
+
+
+DTYPES = ("float32", "float64")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one cell (task × model × seeds) needs, fully resolved: the run is a function of this alone."""
+
+    env: str
+    """Task name (one of mbrl_mujoco.tasks.TASK_NAMES)."""
+    model: ModelConfig
+    profile: str
+    """The profile it was resolved from ('paper' or 'quick'); overrides may have changed it since."""
+    seeds: tuple[int, ...]
+    episodes: int
+    """Episodes per seed, the first one random."""
+    backend: str = "mujoco"
+    buffer_size: int = 2000
+    """Replay buffer capacity: the last `buffer_size` transitions of each seed."""
+    device: str = "cpu"
+    """'cpu' or 'cuda' (resolved from 'auto')."""
+    dtype: str = "float32"
+    """Model and planner precision; 'float64' for the exactness tests."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    task_options: dict[str, Any] = field(default_factory=dict, hash=False)
+    """Keyword options of the task's constructor, e.g. {'height_mode': 'relative'} for the hopper."""
+    eval_horizon: int = 20
+    """Open-loop horizon of the per-episode multi-step prediction error."""
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be at least 1, got {self.episodes}")
+        if not self.seeds:
+            raise ValueError("seeds must be a non-empty list of integers")
+        if any(not isinstance(s, int) or s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be non-negative integers, got {self.seeds}")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds must be distinct, got {self.seeds}")
+        if self.buffer_size < 1:
+            raise ValueError(f"buffer_size must be at least 1, got {self.buffer_size}")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"unknown dtype {self.dtype!r}; valid dtypes: {', '.join(DTYPES)}")
+        if self.device not in ("cpu", "cuda"):
+            raise ValueError(f"device must be resolved to 'cpu' or 'cuda', got {self.device!r}")
+        if self.eval_horizon < 1:
+            raise ValueError(f"eval_horizon must be at least 1, got {self.eval_horizon}")
+
+    @property
+    def torch_dtype(self):
+        import torch
+
+        return getattr(torch, self.dtype)
+
+
+def _check_positive(obj: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if value < 1:
+            raise ValueError(f"{type(obj).__name__}.{name} must be at least 1, got {value}")
+
+
+def _validate_train(cfg: TrainConfig) -> None:
+    _check_positive(cfg, "batch_size", "max_epochs", "patience")
+    if not (cfg.lr > 0 and math.isfinite(cfg.lr)):
+        raise ValueError(f"TrainConfig.lr must be a positive number, got {cfg.lr}")
+    if not 0 <= cfg.val_fraction < 1:
+        raise ValueError(f"TrainConfig.val_fraction must lie in [0, 1), got {cfg.val_fraction}")
+
+
+GP_MODES = ("faithful", "fitted")
+
+
+def _validate_model(cfg: ModelConfig) -> None:
+    _check_positive(cfg, "members", "mc_samples", "gp_fit_iters")
+    if any(w < 1 for w in cfg.hidden):
+        raise ValueError(f"ModelConfig.hidden widths must be at least 1, got {cfg.hidden}")
+    if cfg.gp_mode not in GP_MODES:
+        raise ValueError(f"unknown gp_mode {cfg.gp_mode!r}; valid modes: {', '.join(GP_MODES)}")
+    if not cfg.anchor_data_noise > 0:
+        raise ValueError(f"ModelConfig.anchor_data_noise must be positive, got {cfg.anchor_data_noise}")
+    _validate_train(cfg.train)
+
+
+def _validate_planner(cfg: PlannerConfig) -> None:
+    _check_positive(cfg, "n_sequences", "horizon", "n_explore_candidates")
+    if not 0 <= cfg.epsilon <= 1:
+        raise ValueError(f"PlannerConfig.epsilon must lie in [0, 1], got {cfg.epsilon}")
+    if not 0 <= cfg.n_runners_up < cfg.n_sequences:
+        raise ValueError(
+            f"PlannerConfig.n_runners_up must lie in [0, n_sequences), got {cfg.n_runners_up} "
+            f"with n_sequences = {cfg.n_sequences}"
+        )
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Profiles
+
+ENSEMBLE_MEMBERS = {"det_ensemble": 5, "anchored_ensemble": 5}
+"""E = 5 for both ensembles (paper §3.1)."""
+
+# The quick profile, per task: (episodes, random-shooting sequences N, planning horizon H). Chosen by measurement so
+# that one cell of 5 seeds finishes in about half a minute on 2 cores for every model (see `quick_profile`).
+QUICK_PLAN: dict[str, tuple[int, int, int]] = {
+    "pendulum": (8, 100, 20),
+    "inverted_pendulum": (6, 100, 15),
+    "inverted_double_pendulum": (6, 100, 15),
+    "reacher": (8, 100, 10),
+    "hopper": (3, 100, 10),
+    "half_cheetah": (3, 100, 10),
+}
+QUICK_WIDTH = 64
+"""Hidden width of every NN-based model in the quick profile (two layers; concrete dropout gets twice this)."""
+QUICK_MC_SAMPLES = 5
+QUICK_MAX_EPOCHS = 5
+QUICK_MEMBERS = 3
+
+
+def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int]:
+    """DESIGN §2 exactly: Table 4 widths, E = 5, T = 20, N = 500, H = 20, ε = 0.01, 50 IG candidates, Table 2
+    episodes, the faithful (unfitted) GP, no standardisation."""
+    layers, width = PAPER_HIDDEN[env].get(model, (0, 0))
+    model_cfg = ModelConfig(
+        name=model,
+        hidden=(width,) * layers,
+        members=ENSEMBLE_MEMBERS.get(model, 1),
+        mc_samples=20,
+        gp_mode="faithful",
+    )
+    return model_cfg, PlannerConfig(), task_episodes
+
+
+def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int]:
+    """The paper's algorithm scaled down for a 2-core laptop. Relative to `paper_profile` it changes only:
+
+    - episodes per task from Table 2 to QUICK_PLAN (3 to 8, the first still random);
+    - random shooting N = 500 → 100 sequences, horizon H per task in QUICK_PLAN (10 to 20);
+    - NN widths from Table 4 to two layers of QUICK_WIDTH = 64 (concrete dropout 2 × 128);
+    - ensembles E = 5 → 3 members, concrete dropout T = 20 → 5 MC passes;
+    - training up to 30 → 5 epochs per episode (patience, batch, lr, validation split unchanged).
+
+    ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and full episode lengths
+    are unchanged.
+    """
+    episodes, n_sequences, horizon = QUICK_PLAN[env]
+    layers = 0 if model not in PAPER_HIDDEN[env] else 2
+    width = 2 * QUICK_WIDTH if model == "concrete_dropout" else QUICK_WIDTH
+    model_cfg = ModelConfig(
+        name=model,
+        hidden=(width,) * layers,
+        members=QUICK_MEMBERS if model in ENSEMBLE_MEMBERS else 1,
+        mc_samples=QUICK_MC_SAMPLES,
+        gp_mode="faithful",
+        train=TrainConfig(max_epochs=QUICK_MAX_EPOCHS),
+    )
+    return model_cfg, PlannerConfig(n_sequences=n_sequences, horizon=horizon), min(episodes, task_episodes)
+
+
+_PROFILE_BUILDERS = {"paper": paper_profile, "quick": quick_profile}
+assert tuple(_PROFILE_BUILDERS) == PROFILES
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Overrides: `--set KEY=VALUE` with dotted keys into the dataclasses
+
+_FIXED_KEYS = {"env", "profile", "seeds", "device", "backend", "model.name"}
+"""Fields that have their own command-line flags; `--set` refuses them so that a config has one source for each."""
+
+
+def override_keys(config: RunConfig | None = None) -> list[str]:
+    """Every key `--set` accepts (task options are `task_options.<constructor argument>`)."""
+
+    def walk(cls: type, prefix: str) -> list[str]:
+        keys = []
+        hints = typing.get_type_hints(cls)
+        for f in fields(cls):
+            key = prefix + f.name
+            if dataclasses.is_dataclass(hints[f.name]):
+                keys += walk(hints[f.name], key + ".")
+            elif key == "task_options":
+                keys.append("task_options.<name>")
+            elif key not in _FIXED_KEYS:
+                keys.append(key)
+        return keys
+
+    return walk(RunConfig, "")
+
+
+_TRUE, _FALSE = {"true", "1", "yes", "on"}, {"false", "0", "no", "off"}
+
+
+def parse_value(key: str, raw: str, kind: Any) -> Any:
+    """`raw` parsed as the type `kind` of the field `key`; ValueError naming the key and the expected type."""
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    try:
+        if origin in (typing.Union, types.UnionType):
+            if type(None) in args and raw.strip().lower() in ("none", "null"):
+                return None
+            (inner,) = [a for a in args if a is not type(None)]
+            return parse_value(key, raw, inner)
+        if origin is tuple:
+            parts = [p for p in raw.replace(" ", "").split(",") if p]
+            return tuple(parse_value(key, p, args[0]) for p in parts)
+        if kind is bool:
+            low = raw.strip().lower()
+            if low not in _TRUE | _FALSE:
+                raise ValueError
+            return low in _TRUE
+        if kind is int:
+            return int(raw)
+        if kind is float:
+            value = float(raw)
+            if not math.isfinite(value):
+                raise ValueError
+            return value
+        if kind is str:
+            if not raw:
+                raise ValueError
+            return raw
+    except ValueError:
+        pass
+    else:
+        raise TypeError(f"setting {key!r} has a type that --set cannot parse: {kind}")
+    names = {int: "an integer", float: "a finite number", bool: "true or false", str: "a non-empty string"}
+    expected = (
+        f"comma-separated {names.get(args[0], args[0])}s, e.g. 64,64" if origin is tuple else names.get(kind, str(kind))
+    )
+    raise ValueError(f"bad value {raw!r} for setting {key!r}: expected {expected}")
+
+
+def _replace_path(obj: Any, parts: list[str], raw: str, key: str) -> Any:
+    hints = typing.get_type_hints(type(obj))
+    name, rest = parts[0], parts[1:]
+    if dataclasses.is_dataclass(hints[name]):
+        return replace(obj, **{name: _replace_path(getattr(obj, name), rest, raw, key)})
+    return replace(obj, **{name: parse_value(key, raw, hints[name])})
+
+
+def parse_set(items: list[str] | tuple[str, ...]) -> dict[str, str]:
+    """`['a.b=1', 'c=x']` → `{'a.b': '1', 'c': 'x'}`; ValueError on an item without '=' or with an empty key."""
+    out: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"malformed setting {item!r}: expected KEY=VALUE, e.g. planner.n_sequences=100")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _task_option_types(env: str) -> dict[str, Any]:
+    """Constructor arguments of the task `env`, name → the type of its default (str where it has none)."""
+    import inspect
+
+    from mbrl_mujoco.tasks import get_task
+
+    cls = type(get_task(env))
+    params = {}
+    for p in list(inspect.signature(cls.__init__).parameters.values())[1:]:
+        if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        default = p.default
+        params[p.name] = type(default) if isinstance(default, (bool, int, float, str)) else str
+    return params
+
+
+def apply_overrides(config: RunConfig, overrides: Mapping[str, str]) -> RunConfig:
+    """`config` with every `--set` key replaced by its parsed value (see `override_keys`)."""
+    valid = override_keys()
+    for key, raw in overrides.items():
+        parts = key.split(".")
+        if parts[0] == "task_options" and len(parts) == 2:
+            options = _task_option_types(config.env)
+            if parts[1] not in options:
+                raise ValueError(
+                    f"unknown setting {key!r}: task {config.env!r} takes the options "
+                    f"{', '.join(options) or '(none)'}"
+                )
+            value = parse_value(key, raw, options[parts[1]])
+            config = replace(config, task_options={**config.task_options, parts[1]: value})
+        elif key in valid:
+            config = _replace_path(config, parts, raw, key)
+        else:
+            raise ValueError(f"unknown setting {key!r}; valid keys: {', '.join(valid)}")
+    return config
+
+
+def resolve_device(device: str) -> str:
+    """'auto' → 'cuda' when a GPU is visible, else 'cpu'; 'cuda' without a GPU is an error."""
+    import torch
+
+    if device not in DEVICES:
+        raise ValueError(f"unknown device {device!r}; valid devices: {', '.join(DEVICES)}")
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' was asked for but torch sees no CUDA GPU; use --device cpu or auto")
+    return device
+
+
+def resolve_config(
+    env: str,
+    model: str,
+    *,
+    profile: str,
+    seeds: tuple[int, ...] | list[int],
+    episodes: int | None = None,
+    device: str = "auto",
+    backend: str = "mujoco",
+    overrides: Mapping[str, str] | None = None,
+) -> RunConfig:
+    """The fully resolved configuration of one cell: `profile`'s settings for (env, model), then `episodes`, then
+    the `--set` overrides. Every invalid input raises ValueError naming what was wrong and what is allowed."""
+    from mbrl_mujoco.models import MODEL_NAMES, model_class
+    from mbrl_mujoco.sim import BACKENDS
+    from mbrl_mujoco.tasks import get_task
+
+    task = get_task(env)  # raises, listing the valid tasks
+    if model not in MODEL_NAMES:
+        model_class(model)  # raises, listing the valid models
+    if profile not in _PROFILE_BUILDERS:
+        raise ValueError(f"unknown profile {profile!r}; valid profiles: {', '.join(PROFILES)}")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes}")
+    model_cfg, planner_cfg, profile_episodes = _PROFILE_BUILDERS[profile](env, model, task.episodes)
+    config = RunConfig(
+        env=env,
+        model=model_cfg,
+        profile=profile,
+        seeds=tuple(int(s) for s in seeds),
+        episodes=episodes if episodes is not None else profile_episodes,
+        backend=backend,
+        device=resolve_device(device),
+        planner=planner_cfg,
+    )
+    config = apply_overrides(config, overrides or {})
+    _validate_model(config.model)
+    _validate_planner(config.planner)
+    if config.task_options:
+        get_task(env, **config.task_options)  # the task validates its option values
+    return config
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """A JSON-able dict of a (nested) config dataclass; tuples become lists."""
+
+    def plain(value: Any) -> Any:
+        if dataclasses.is_dataclass(value):
+            return {f.name: plain(getattr(value, f.name)) for f in fields(value)}
+        if isinstance(value, Mapping):
+            return {str(k): plain(v) for k, v in sorted(value.items())}
+        if isinstance(value, (tuple, list)):
+            return [plain(v) for v in value]
+        return value
+
+    return plain(config)
+
+
+def config_from_dict(data: Mapping[str, Any]) -> RunConfig:
+    """The inverse of `config_to_dict` for a RunConfig (configs travel as JSON, never pickled)."""
+    model = dict(data["model"])
+    model["hidden"] = tuple(model["hidden"])
+    model["train"] = TrainConfig(**model["train"])
+    return RunConfig(
+        **{
+            **data,
+            "seeds": tuple(data["seeds"]),
+            "model": ModelConfig(**model),
+            "planner": PlannerConfig(**data["planner"]),
+            "task_options": dict(data.get("task_options", {})),
+        }
+    )
+
+
+def config_hash(config: RunConfig) -> str:
+    """sha256 of the canonical JSON of `config` (sorted keys, no whitespace): equal configs, equal hashes."""
+    text = json.dumps(config_to_dict(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
