@@ -3,9 +3,9 @@
 Every benchmark prints its numbers beside `matmul_gflops()`, so that figures from different machines can be
 compared as fractions of what the machine's dense matrix product achieves.
 
-    from benchmarks._common import matmul_gflops, median_time, peak_memory_mib, print_table
+    from benchmarks._common import matmul_gflops, median_time, peak_memory_mib, print_table, timing
 
-    seconds = median_time(lambda: model.predict(x), repeats=5)
+    seconds = median_time(lambda: model.predict(x), repeats=5)  # or timing(...) for (wall, cpu) seconds
     print_table(["model", "ms"], [["det_nn", f"{1e3 * seconds:.2f}"]], title=f"{matmul_gflops():.0f} GFLOP/s")
 
 Run benchmark scripts from the repository root as modules (`python -m benchmarks.sim_throughput`), so that
@@ -18,29 +18,43 @@ import resource
 import statistics
 import sys
 import time
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import torch
 
 
-def median_time(fn: Callable[[], object], *, repeats: int = 5, warmup: int = 1) -> float:
-    """Median wall-clock seconds of `repeats` calls of `fn()`, after `warmup` untimed calls.
+class Timing(NamedTuple):
+    """Median seconds per call: `wall` (wall clock) and `cpu` (this process's CPU time, all its threads summed)."""
 
-    The median, not the mean or minimum, because the machine is shared: it ignores the occasional stall in either
-    direction. CUDA work is synchronised before each clock reading, so asynchronous kernels are counted.
+    wall: float
+    cpu: float
+
+
+def timing(fn: Callable[[], object], *, repeats: int = 5, warmup: int = 1) -> Timing:
+    """Median wall-clock and CPU seconds of `repeats` calls of `fn()`, after `warmup` untimed calls.
+
+    Medians, not means or minima, because the machine is shared: they ignore the occasional stall. CPU time is
+    what to compare when other processes compete for the cores (wall time then grows, CPU time much less); for a
+    multi-threaded `fn` it sums the threads. CUDA work is synchronised before each clock reading.
     """
     if repeats < 1:
         raise ValueError(f"repeats must be at least 1, got {repeats}")
     for _ in range(warmup):
         fn()
-    times = []
+    walls, cpus = [], []
     for _ in range(repeats):
         _sync()
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         fn()
         _sync()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - wall)
+        cpus.append(time.process_time() - cpu)
+    return Timing(statistics.median(walls), statistics.median(cpus))
+
+
+def median_time(fn: Callable[[], object], *, repeats: int = 5, warmup: int = 1) -> float:
+    """Median wall-clock seconds of `repeats` calls of `fn()` after `warmup` untimed ones (`timing(...).wall`)."""
+    return timing(fn, repeats=repeats, warmup=warmup).wall
 
 
 def matmul_gflops(

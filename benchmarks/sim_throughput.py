@@ -10,7 +10,9 @@ Columns (all in control steps per second; one control step = frame_skip physics 
 - `batch S=500`, `rollout-step S=500`: two alternatives for `step()` at large S, measured to decide whether
   step() should use them: `mujoco.batch.Batch.step` (state rows with warm start, one call) and one
   `rollout` call of nstep = frame_skip (which does not return the warm start, so it cannot continue exactly).
-Each figure is the median of `--repeats` timings. The dense matmul rate (float32, torch) is printed beside.
+Each figure is the median of `--repeats` timings, printed twice: per wall-clock second, and per CPU-second of this
+process (threads summed), which other processes on a shared machine disturb much less. The dense matmul rate
+(float32, torch) is printed beside.
 """
 
 from __future__ import annotations
@@ -22,16 +24,16 @@ import mujoco
 import numpy as np
 import torch
 
-from benchmarks._common import matmul_gflops, median_time, peak_memory_mib, print_table
+from benchmarks._common import Timing, matmul_gflops, peak_memory_mib, print_table, timing
 from mbrl_mujoco.sim.mujoco_sim import MujocoSim, default_threads
 from mbrl_mujoco.tasks import TASK_NAMES, get_task
 
 
-def _rate(steps: int, seconds: float) -> str:
-    return f"{steps / seconds:,.0f}"
+Measurement = tuple[int, Timing]
+"""Control steps simulated per timed call, and the call's median timing."""
 
 
-def raw_mj_step(task, n_steps: int, repeats: int) -> str:
+def raw_mj_step(task, n_steps: int, repeats: int) -> Measurement | str:
     model, data = task.model, mujoco.MjData(task.model)
     actions = np.random.default_rng(0).uniform(task.act_low, task.act_high, (n_steps, task.act_dim))
 
@@ -42,10 +44,10 @@ def raw_mj_step(task, n_steps: int, repeats: int) -> str:
             for _ in range(task.frame_skip):
                 mujoco.mj_step(model, data)
 
-    return _rate(n_steps, median_time(run, repeats=repeats))
+    return n_steps, timing(run, repeats=repeats)
 
 
-def gym_env(task, n_steps: int, repeats: int) -> str:
+def gym_env(task, n_steps: int, repeats: int) -> Measurement | str:
     try:
         import gymnasium
 
@@ -66,12 +68,12 @@ def gym_env(task, n_steps: int, repeats: int) -> str:
             if terminated or truncated:
                 env.reset()
 
-    result = _rate(n_steps, median_time(run, repeats=repeats))
+    result = n_steps, timing(run, repeats=repeats)
     env.close()
     return result
 
 
-def sim_step(task, n_copies: int, n_calls: int, repeats: int) -> str:
+def sim_step(task, n_copies: int, n_calls: int, repeats: int) -> Measurement | str:
     sim = MujocoSim(task, n_copies)
     sim.reset([np.random.default_rng(k) for k in range(n_copies)])
     actions = np.random.default_rng(0).uniform(task.act_low, task.act_high, (n_calls, n_copies, task.act_dim))
@@ -82,18 +84,18 @@ def sim_step(task, n_copies: int, n_calls: int, repeats: int) -> str:
         for action in actions:
             sim.step(action)
 
-    return _rate(n_copies * n_calls, median_time(run, repeats=repeats))
+    return n_copies * n_calls, timing(run, repeats=repeats)
 
 
-def sim_rollout(task, batch: int, horizon: int, repeats: int, nthread: int) -> str:
+def sim_rollout(task, batch: int, horizon: int, repeats: int, nthread: int) -> Measurement | str:
     sim = MujocoSim(task, batch, nthread=nthread)
     sim.reset([np.random.default_rng(k) for k in range(batch)])
     states = sim.get_state()
     actions = np.random.default_rng(0).uniform(task.act_low, task.act_high, (batch, horizon, task.act_dim))
-    return _rate(batch * horizon, median_time(lambda: sim.rollout(states, actions), repeats=repeats))
+    return batch * horizon, timing(lambda: sim.rollout(states, actions), repeats=repeats)
 
 
-def batch_step(task, n_copies: int, n_calls: int, repeats: int, nthread: int) -> str:
+def batch_step(task, n_copies: int, n_calls: int, repeats: int, nthread: int) -> Measurement | str:
     from mujoco import batch as mj_batch
 
     sims = mj_batch.Batch(task.model, nsim=n_copies, nthread=nthread)
@@ -107,10 +109,10 @@ def batch_step(task, n_copies: int, n_calls: int, repeats: int, nthread: int) ->
             sims.step(nstep=task.frame_skip)
             task.observation(qpos, qvel, sensordata)  # what step() would return
 
-    return _rate(n_copies * n_calls, median_time(run, repeats=repeats))
+    return n_copies * n_calls, timing(run, repeats=repeats)
 
 
-def rollout_step(task, n_copies: int, n_calls: int, repeats: int, nthread: int) -> str:
+def rollout_step(task, n_copies: int, n_calls: int, repeats: int, nthread: int) -> Measurement | str:
     from mujoco import rollout as mj_rollout
 
     pool = mj_rollout.Rollout(nthread=nthread)
@@ -128,7 +130,7 @@ def rollout_step(task, n_copies: int, n_calls: int, repeats: int, nthread: int) 
             state = np.ascontiguousarray(out_state[:, -1])
             task.observation(state[:, sim.layout.qpos], state[:, sim.layout.qvel], out_sensor[:, -1])
 
-    result = _rate(n_copies * n_calls, median_time(run, repeats=repeats))
+    result = n_copies * n_calls, timing(run, repeats=repeats)
     pool.close()
     return result
 
@@ -141,16 +143,16 @@ def main() -> None:
     args = parser.parse_args()
 
     header = ["task", "mj_step", "gym", "step S=5", "step S=500", "rollout 500×20", "batch S=500", "rollout-step S=500"]
-    rows = []
+    wall_rows, cpu_rows = [], []
     for name in args.tasks:
         try:
             task = get_task(name)
         except ImportError as error:
-            rows.append([name] + [f"n/a ({error.name})"] + [""] * (len(header) - 2))
+            wall_rows.append([name, f"n/a ({error.name})"] + [""] * (len(header) - 2))
+            cpu_rows.append(wall_rows[-1])
             continue
         r = args.repeats
-        rows.append([
-            name,
+        measured = [
             raw_mj_step(task, 1000, r),
             gym_env(task, 1000, r),
             sim_step(task, 5, 200, r),
@@ -158,13 +160,17 @@ def main() -> None:
             sim_rollout(task, 500, 20, r, args.nthread),
             batch_step(task, 500, 4, r, args.nthread),
             rollout_step(task, 500, 4, r, args.nthread),
-        ])
-    title = (
-        f"Control steps per second (median of {args.repeats}); rollout/batch threads: {args.nthread}; "
-        f"torch threads: {torch.get_num_threads()}; dense matmul: {matmul_gflops():.0f} GFLOP/s (float32); "
-        f"peak memory {peak_memory_mib():.0f} MiB"
+        ]
+        wall_rows.append([name] + [m if isinstance(m, str) else f"{m[0] / m[1].wall:,.0f}" for m in measured])
+        cpu_rows.append([name] + [m if isinstance(m, str) else f"{m[0] / m[1].cpu:,.0f}" for m in measured])
+    setting = (
+        f"median of {args.repeats}; rollout/batch threads: {args.nthread}; torch threads: {torch.get_num_threads()}; "
+        f"dense matmul: {matmul_gflops():.0f} GFLOP/s (float32)"
     )
-    print_table(header, rows, title=title)
+    print_table(header, wall_rows, title=f"Control steps per second, wall clock ({setting})")
+    print()
+    print_table(header, cpu_rows, title="Control steps per CPU-second (all threads summed; robust to a shared machine)")
+    print(f"\npeak memory {peak_memory_mib():.0f} MiB")
 
 
 if __name__ == "__main__":
