@@ -84,6 +84,12 @@ class MujocoSim(BatchedSim):
     `task.post_step` (the pendulum's speed clip) where the task has one. `rollout()` runs mujoco's native batched
     rollout on separate MjData (one per thread), so the copies are untouched; it equals `_rollout_reference`, a plain
     Python `mj_step` loop, exactly.
+
+    Why step() is a Python loop over MjData and not one native call: the loop keeps every copy's warm start (a
+    rollout call does not return it, so it could not continue a contact-rich trajectory exactly), and the loop
+    runs at S = 5 seeds, where a batched call buys nothing (`benchmarks/sim_throughput.py` measures both).
+    One difference from a plain loop: if MuJoCo raises a warning inside `rollout()` (a diverging simulation), the
+    native rollout freezes that sequence at its last state, where `mj_step` would reset the data and go on.
     """
 
     def __init__(self, task: Task, n_copies: int, *, nthread: int | None = None):
@@ -147,6 +153,8 @@ class MujocoSim(BatchedSim):
     # ---------------------------------------------------------------- batched rollout
 
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Observations `(B × H × obs_dim)` after each control step from state rows `states (B × nstate)` (as
+        `get_state()` gives them) under `actions (B × H × act_dim)`, clipped to the box; the copies are untouched."""
         states = self.check_states(states)
         batch = states.shape[0]
         if np.ndim(actions) != 3:
