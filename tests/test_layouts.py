@@ -1,0 +1,83 @@
+"""Observation layouts checked by name through dm_control's named indexing, a route independent of the tasks' own
+address look-ups: each task's observation must equal the quantities its docstring table names."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+import pytest
+from dm_control import mujoco as dm_mujoco
+
+from mbrl_mujoco.tasks import TASK_NAMES, get_task
+
+
+def _pendulum(p):
+    q = p.named.data.qpos["hinge"]
+    return [np.cos(q), np.sin(q), p.named.data.qvel["hinge"]]
+
+
+def _inverted_pendulum(p):
+    qpos, qvel = p.named.data.qpos, p.named.data.qvel
+    return [qpos["slider"], qpos["hinge"], qvel["slider"], qvel["hinge"]]
+
+
+def _inverted_double_pendulum(p):
+    qpos, qvel = p.named.data.qpos, p.named.data.qvel
+    angles = qpos[["hinge", "hinge2"]]
+    speeds = np.clip(qvel[["slider", "hinge", "hinge2"]], -10, 10)
+    # The limit sensor reads a magnitude; the observation signs it as the force acting on the cart.
+    force = -np.sign(qpos["slider"]) * p.named.data.sensordata["slider_limit"]
+    return [qpos["slider"], np.sin(angles), np.cos(angles), speeds, np.clip(force, -10, 10)]
+
+
+def _reacher(p):
+    qpos, qvel = p.named.data.qpos, p.named.data.qvel
+    arm = qpos[["shoulder", "elbow"]]
+    tip = p.named.data.site_xpos["fingertip"] - p.named.data.site_xpos["target"]
+    return [np.cos(arm), np.sin(arm), qpos[["target_x", "target_y"]], qvel[["shoulder", "elbow"]], tip[:2]]
+
+
+def _hopper(p):
+    joints = ["rootz", "rooty", "thigh", "leg", "foot"]
+    return [p.named.data.qpos[joints], np.clip(p.named.data.qvel[["rootx", *joints]], -10, 10)]
+
+
+def _half_cheetah(p):
+    joints = ["rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"]
+    return [p.named.data.qpos[joints], p.named.data.qvel[["rootx", *joints]]]
+
+
+BY_NAME = {
+    "pendulum": _pendulum,
+    "inverted_pendulum": _inverted_pendulum,
+    "inverted_double_pendulum": _inverted_double_pendulum,
+    "reacher": _reacher,
+    "hopper": _hopper,
+    "half_cheetah": _half_cheetah,
+}
+
+
+def test_every_task_has_a_named_layout():
+    assert set(BY_NAME) == set(TASK_NAMES)
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_observation_equals_the_named_quantities(name):
+    task = get_task(name)
+    physics = dm_mujoco.Physics.from_xml_path(str(resources.files("mbrl_mujoco.tasks") / task.xml_file))
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        qpos, qvel = task.reset_state(rng)
+        with physics.reset_context():
+            physics.data.qpos[:] = qpos + rng.uniform(-0.5, 0.5, qpos.shape)
+            physics.data.qvel[:] = qvel + rng.normal(0, 3, qvel.shape)
+        for _ in range(10):
+            physics.set_control(rng.uniform(task.act_low, task.act_high))
+            physics.step()
+        physics.forward()  # fresh derived quantities (site positions, limit force) for the current state
+        data = physics.data
+        ours = task.observation(data.qpos, data.qvel, data.sensordata)
+        expected = np.concatenate([np.atleast_1d(np.asarray(v, dtype=float)) for v in BY_NAME[name](physics)])
+        assert ours.shape == (task.obs_dim,)
+        np.testing.assert_allclose(ours, expected, rtol=1e-12, atol=1e-12)
