@@ -231,9 +231,11 @@ def default_workers(n_cells: int, device: str, cores: int | None = None) -> int:
 
 
 class LocalExecutor:
-    """A pool of `workers` processes on this machine (spawned, one fresh process per cell, `threads` torch threads
-    each). Events come back through a multiprocessing queue. A worker whose process dies (killed, out of memory)
-    has its cell recorded as failed with the exit code; a worker notices a dead driver and exits."""
+    """A pool of `workers` processes on this machine (spawned; `threads` torch threads each), kept for the whole
+    grid so that imports are paid once per worker, not once per cell. The driver hands each idle worker its next
+    cell through the worker's own inbox, so it always knows which cell a worker holds; events come back through
+    one multiprocessing queue. A worker whose process dies (killed, out of memory) has its cell recorded as failed
+    with the exit code and is replaced; a worker notices a dead driver and exits."""
 
     def __init__(self, workers: int, threads: int):
         if workers < 1:
@@ -247,42 +249,65 @@ class LocalExecutor:
         ctx = mp.get_context("spawn")  # torch and mujoco are not fork-safe once threads exist
         messages = ctx.Queue()
         pending = deque(enumerate(cells))
-        active: dict[int, mp.process.BaseProcess] = {}
+        pool: list[_Worker] = []
         ended: set[int] = set()
 
         def handle(message: Message) -> None:
             if message.kind == "end":
                 ended.add(message.index)
+                for worker in pool:
+                    if worker.cell == message.index:
+                        worker.cell = None
             report(message)
 
+        def spawn() -> None:
+            inbox = ctx.Queue()
+            process = ctx.Process(target=_local_worker, args=(inbox, messages, runner, self.threads, os.getpid()),
+                                  name="mbrl-mujoco-worker", daemon=True)
+            process.start()
+            pool.append(_Worker(process, inbox))
+
         try:
-            while pending or active:
-                while pending and len(active) < self.workers:
-                    index, cell = pending.popleft()
-                    process = ctx.Process(
-                        target=_local_worker, args=(index, cell, runner, messages, self.threads, os.getpid()),
-                        name=f"mbrl-cell-{cell.label}", daemon=True,
-                    )
-                    process.start()
-                    active[index] = process
+            for _ in range(min(self.workers, len(pending))):
+                spawn()
+            while pending or any(worker.cell is not None for worker in pool):
+                for worker in pool:
+                    if worker.cell is None and pending and worker.process.is_alive():
+                        worker.cell, cell = pending.popleft()
+                        worker.inbox.put((worker.cell, cell))
                 try:
                     handle(messages.get(timeout=0.2))
                 except queue_module.Empty:
                     pass
-                for index, process in list(active.items()):
-                    if process.is_alive():
+                for worker in list(pool):
+                    if worker.process.is_alive():
                         continue
-                    process.join()
+                    worker.process.join()
                     _drain(messages, handle)  # its last messages may still be in the pipe
-                    if index not in ended:
-                        handle(Message(index, "end", error=f"worker process died (exit code {process.exitcode}) "
-                                                          "before the cell finished"))
-                    del active[index]
+                    pool.remove(worker)
+                    if worker.cell is not None and worker.cell not in ended:
+                        handle(Message(worker.cell, "end", error=f"worker process died (exit code "
+                                                                 f"{worker.process.exitcode}) before the cell finished"))
+                    if pending:
+                        spawn()
+            for worker in pool:
+                worker.inbox.put(None)
+            for worker in pool:
+                worker.process.join(timeout=30)
         finally:
-            for process in active.values():
-                process.terminate()
-            for process in active.values():
-                process.join(timeout=5)
+            for worker in pool:
+                if worker.process.is_alive():
+                    worker.process.terminate()
+            for worker in pool:
+                worker.process.join(timeout=5)
+
+
+@dataclass
+class _Worker:
+    process: Any
+    inbox: Any
+    cell: int | None = None
+    """Index of the cell this worker holds, None while idle."""
 
 
 def _drain(messages, handle: Callable[[Message], None]) -> None:
@@ -293,15 +318,17 @@ def _drain(messages, handle: Callable[[Message], None]) -> None:
             return
 
 
-def _local_worker(index: int, cell: Cell, runner: CellRunner, messages, threads: int, driver_pid: int) -> None:
+def _local_worker(inbox, messages, runner: CellRunner, threads: int, driver_pid: int) -> None:
     _exit_with_driver(driver_pid)
     set_threads(threads)
     try:
-        run_one(index, cell, runner, messages.put)
+        while (item := inbox.get()) is not None:
+            index, cell = item
+            run_one(index, cell, runner, messages.put)
     except KeyboardInterrupt:
         pass
     messages.close()
-    messages.join_thread()  # flush before the process exits, so the driver sees the end message
+    messages.join_thread()  # flush before the process exits, so the driver sees the last messages
 
 
 def _exit_with_driver(driver_pid: int) -> None:

@@ -543,3 +543,166 @@ def error_text(error: BaseException | str | None) -> str | None:
 def _device_of(config: dict[str, Any]) -> str | None:
     device = config.get("device")
     return None if device is None else str(device)
+
+
+# -- aggregations: what the table and plot commands report ---------------------------------------------------------
+
+SAMPLE_EFFICIENCY_FRACTION = 0.8
+"""Sample efficiency: episodes until the seed-mean return first reaches this fraction of the way random → oracle."""
+BOOTSTRAP_RESAMPLES = 10_000
+BOOTSTRAP_SEED = 0
+
+
+@dataclass(frozen=True)
+class CellSummary:
+    """One finished cell (the latest `done` run of env × model × backend × profile) and its statistics.
+
+    Returns `returns (S × E)` over seeds and episodes. The paper's statistic: `mean` of all S·E returns and `se`, the
+    standard error of that pooled sample, `std(ddof=1) / sqrt(S·E)` (`count` = S·E). Beside it, over seeds:
+    `se_seed = std(per-seed means, ddof=1) / sqrt(S)`, a 95 % percentile bootstrap interval of the mean of the
+    per-seed means (`ci_low`, `ci_high`; NaN with one seed), and `robustness`, the seed-to-seed standard deviation
+    of the per-seed mean returns (ddof=1). `curve_mean`, `curve_std (E,)`: the learning curve over seeds (std with
+    ddof=1; zero with one seed). `episodes_to_threshold`: see `summarize`. Times are wall-clock seconds of the whole cell
+    (its seeds run together); `diagnostics` name → mean over seeds and episodes where defined.
+    """
+
+    run_id: int
+    env: str
+    model: str
+    backend: str
+    profile: str
+    config_hash: str
+    returns: np.ndarray
+    count: int
+    mean: float
+    se: float
+    se_seed: float
+    ci_low: float
+    ci_high: float
+    robustness: float
+    curve_mean: np.ndarray
+    curve_std: np.ndarray
+    wall: float
+    wall_per_episode: float
+    timing: dict[str, float]
+    diagnostics: dict[str, float]
+    episodes_to_threshold: int | None = None
+    random_return: float = math.nan
+    oracle_return: float = math.nan
+
+    @property
+    def n_seeds(self) -> int:
+        return int(self.returns.shape[0])
+
+    @property
+    def n_episodes(self) -> int:
+        return int(self.returns.shape[1])
+
+
+def pooled_mean_se(returns: np.ndarray) -> tuple[float, float, int]:
+    """The paper's statistic: mean of every (seed, episode) return and the standard error of that pooled sample."""
+    flat = np.asarray(returns, dtype=float).reshape(-1)
+    n = flat.size
+    se = float(flat.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return float(flat.mean()), se, n
+
+
+def seed_statistics(returns: np.ndarray) -> tuple[float, float, float, float]:
+    """(se over seeds, bootstrap 95 % CI low, high, seed-to-seed std) from the per-seed mean returns."""
+    per_seed = np.asarray(returns, dtype=float).mean(axis=1)
+    if per_seed.size < 2:
+        return math.nan, math.nan, math.nan, math.nan
+    std = float(per_seed.std(ddof=1))
+    se = std / math.sqrt(per_seed.size)
+    if std == 0.0:
+        low = high = float(per_seed[0])
+    else:
+        from scipy.stats import bootstrap
+
+        ci = bootstrap((per_seed,), np.mean, confidence_level=0.95, n_resamples=BOOTSTRAP_RESAMPLES,
+                       method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED)).confidence_interval
+        low, high = float(ci.low), float(ci.high)
+    return se, low, high, std
+
+
+def episodes_to_threshold(curve: np.ndarray, random_return: float, oracle_return: float,
+                          fraction: float = SAMPLE_EFFICIENCY_FRACTION) -> int | None:
+    """Index of the first episode whose seed-mean return reaches `random + fraction·(oracle − random)`: the number
+    of episodes the model needed before it (0 would be the random episode itself). None when never reached or
+    when the oracle is not above the random policy."""
+    if not (math.isfinite(random_return) and math.isfinite(oracle_return)) or oracle_return <= random_return:
+        return None
+    threshold = random_return + fraction * (oracle_return - random_return)
+    hits = np.flatnonzero(np.asarray(curve) >= threshold)
+    return int(hits[0]) if hits.size else None
+
+
+def summarize(store: ResultsStore, *, profile: str | None = None, backend: str | None = None) -> list[CellSummary]:
+    """A CellSummary per cell with a finished run (its latest one), sorted by (profile, backend, env, model).
+
+    Sample efficiency per (profile, backend, env): the random policy's return is the mean of episode 0 (random for
+    every model) over every seed of every model on the task; the oracle's return is its mean over episodes 1… (the
+    planned ones; episode 0 when it ran only one) and seeds. Without an oracle run the field stays None.
+    """
+    latest: dict[tuple[str, str, str, str], RunRecord] = {}
+    for run in store.runs(status="done", profile=profile, backend=backend):
+        latest[run.cell] = run  # runs come oldest first: the last one wins
+    cells = []
+    for key in sorted(latest, key=_cell_order):
+        run = latest[key]
+        eps = store.episodes(run.id)
+        returns = eps.returns
+        complete = ~np.isnan(returns).any(axis=0)
+        if not complete.all():
+            raise StoreError(f"run {run.id} ({run.env}/{run.model}) is marked done but misses episodes; rerun it with --force")
+        mean, se, count = pooled_mean_se(returns)
+        se_seed, low, high, robust = seed_statistics(returns)
+        timing = {name: float(np.nansum(values)) for name, values in eps.timing.items() if name != "wall"}
+        wall = float(np.nansum(eps.wall))
+        diagnostics = {name: _nanmean(values) for name, values in sorted(eps.diagnostics.items())}
+        cells.append(CellSummary(
+            run_id=run.id, env=run.env, model=run.model, backend=run.backend, profile=run.profile,
+            config_hash=run.config_hash, returns=returns, count=count, mean=mean, se=se, se_seed=se_seed,
+            ci_low=low, ci_high=high, robustness=robust, curve_mean=returns.mean(axis=0),
+            curve_std=returns.std(axis=0, ddof=1) if returns.shape[0] > 1 else np.zeros(returns.shape[1]), wall=wall, wall_per_episode=wall / returns.shape[1], timing=timing,
+            diagnostics=diagnostics,
+        ))
+    return _with_sample_efficiency(cells)
+
+
+def _with_sample_efficiency(cells: list[CellSummary]) -> list[CellSummary]:
+    from dataclasses import replace
+
+    groups: dict[tuple[str, str, str], list[CellSummary]] = {}
+    for cell in cells:
+        groups.setdefault((cell.profile, cell.backend, cell.env), []).append(cell)
+    out = []
+    for group in groups.values():
+        random_return = float(np.concatenate([c.returns[:, 0] for c in group]).mean())
+        oracle = [c for c in group if c.model == "oracle"]
+        oracle_return = math.nan
+        if oracle:
+            planned = oracle[0].returns[:, 1:] if oracle[0].n_episodes > 1 else oracle[0].returns
+            oracle_return = float(planned.mean())
+        for c in group:
+            out.append(replace(c, random_return=random_return, oracle_return=oracle_return,
+                               episodes_to_threshold=episodes_to_threshold(c.curve_mean, random_return, oracle_return)))
+    return out
+
+
+def _nanmean(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(finite.mean()) if finite.size else math.nan
+
+
+def _cell_order(key: tuple[str, str, str, str]) -> tuple:
+    """Tasks and models in their registry order (the paper's), unknown names after them alphabetically."""
+    from mbrl_mujoco.models import MODEL_NAMES
+    from mbrl_mujoco.tasks import TASK_NAMES
+
+    env, model, backend, profile = key
+
+    def rank(name: str, names: tuple[str, ...]) -> tuple[int, str]:
+        return (names.index(name), "") if name in names else (len(names), name)
+
+    return (profile, backend, rank(env, TASK_NAMES), rank(model, MODEL_NAMES))

@@ -1,0 +1,197 @@
+"""The table command's numbers against a hand computation on a store filled with known returns, in every format."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from mbrl_mujoco.cli import main as cli_main
+from mbrl_mujoco.events import EpisodeEvent
+from mbrl_mujoco.results import ResultsStore, summarize
+
+SEEDS = [0, 1, 2]
+EPISODES = 4
+# (env, model) -> returns (seed × episode). Episode 0 is "random": -100 for everyone.
+# pendulum: the oracle plans at -10; the random → oracle 80 % threshold is -100 + 0.8·90 = -28.
+KNOWN = {
+    ("pendulum", "det_nn"): [[-100, -60, -40, -30], [-100, -50, -35, -25], [-100, -70, -45, -29]],
+    ("pendulum", "det_ensemble"): [[-100, -40, -20, -15], [-100, -30, -25, -10], [-100, -35, -28, -12]],
+    ("pendulum", "oracle"): [[-100, -10, -10, -10], [-100, -11, -9, -10], [-100, -10, -10, -10]],
+    ("reacher", "det_nn"): [[-100, -20, -10, -8], [-100, -22, -12, -9], [-100, -18, -11, -7]],
+    ("reacher", "det_ensemble"): [[-100, -60, -50, -45], [-100, -65, -52, -40], [-100, -58, -49, -47]],
+}
+WALL = {"det_nn": 2.0, "det_ensemble": 5.0, "oracle": 1.0}  # seconds per episode
+
+
+def hand_mean_se(values):
+    flat = [float(v) for row in values for v in row]
+    n = len(flat)
+    mean = sum(flat) / n
+    var = sum((v - mean) ** 2 for v in flat) / (n - 1)
+    return mean, math.sqrt(var) / math.sqrt(n), n
+
+
+def hand_seed_std(values):
+    means = [sum(row) / len(row) for row in values]
+    m = sum(means) / len(means)
+    return math.sqrt(sum((x - m) ** 2 for x in means) / (len(means) - 1))
+
+
+@pytest.fixture
+def store_path(tmp_path):
+    path = tmp_path / "known.db"
+    with ResultsStore(path) as store:
+        for (env, model), returns in KNOWN.items():
+            cell = {"env": env, "model": model, "backend": "mujoco", "profile": "quick"}
+            run = store.start_run(cell=cell, config={**cell, "seeds": SEEDS}, seeds=SEEDS)
+            for e in range(EPISODES):
+                store.add_episode(run, SEEDS, EpisodeEvent(
+                    e, np.array([r[e] for r in returns], float),
+                    diagnostics={"one_step_mse": np.array([0.5, 1.0, np.nan]) if e else np.full(3, np.nan)},
+                    timing={"planning": 0.5, "training": 0.25, "simulation": 0.125},
+                ), wall_s=WALL[model])
+            store.finish_run(run)
+        # an interrupted run and a failed one: neither appears in the table
+        cell = {"env": "pendulum", "model": "gp", "backend": "mujoco", "profile": "quick"}
+        store.start_run(cell=cell, config=cell, seeds=SEEDS)
+        failed = store.start_run(cell={**cell, "model": "anchored_ensemble"}, config=cell, seeds=SEEDS)
+        store.finish_run(failed, error="RuntimeError: boom")
+    return path
+
+
+def table(path, fmt, *extra):
+    import contextlib
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert cli_main(["table", "--results", str(path), "--format", fmt, *extra]) == 0
+    return out.getvalue()
+
+
+def test_json_carries_mean_se_count_per_cell(store_path):
+    data = json.loads(table(store_path, "json"))
+    cells = {(c["model"], c["task"]): c for c in data["cells"]}
+    assert set(cells) == {(m, e) for e, m in KNOWN}
+    for (env, model), returns in KNOWN.items():
+        mean, se, n = hand_mean_se(returns)
+        c = cells[(model, env)]
+        assert c["mean"] == pytest.approx(mean, rel=1e-12)
+        assert c["se"] == pytest.approx(se, rel=1e-12)
+        assert c["count"] == n == 12
+        assert c["robustness"] == pytest.approx(hand_seed_std(returns), rel=1e-12)
+        assert c["se_seed"] == pytest.approx(hand_seed_std(returns) / math.sqrt(3), rel=1e-12)
+        per_seed = np.mean(returns, axis=1)
+        assert per_seed.min() <= c["ci_low"] <= per_seed.mean() <= c["ci_high"] <= per_seed.max()
+        assert c["wall_s"] == pytest.approx(WALL[model] * EPISODES)
+        assert c["wall_rel_det_nn"] == pytest.approx(WALL[model] / WALL["det_nn"])
+        assert c["time_planning_s"] == pytest.approx(0.5 * EPISODES)
+        assert c["diag_one_step_mse"] == pytest.approx(0.75)
+    # best per task among the learnt models (the oracle never counts)
+    assert {k for k, c in cells.items() if c["best"]} == {("det_ensemble", "pendulum"), ("det_nn", "reacher")}
+
+
+def test_sample_efficiency_by_hand(store_path):
+    data = json.loads(table(store_path, "json"))
+    cells = {(c["model"], c["task"]): c for c in data["cells"]}
+    # pendulum: random -100, oracle mean over episodes 1..3 = -10, threshold -28.
+    assert cells[("det_nn", "pendulum")]["oracle_return"] == pytest.approx(np.mean(np.array(KNOWN[("pendulum", "oracle")])[:, 1:]))
+    assert cells[("det_nn", "pendulum")]["random_return"] == -100
+    # det_nn seed means: -60, -43.3, -28 → reaches -28 at episode 3; det_ensemble: -35, -24.3 → episode 2
+    assert cells[("det_nn", "pendulum")]["episodes_to_threshold"] == 3
+    assert cells[("det_ensemble", "pendulum")]["episodes_to_threshold"] == 2
+    assert cells[("oracle", "pendulum")]["episodes_to_threshold"] == 1
+    # reacher has no oracle run
+    assert cells[("det_nn", "reacher")]["episodes_to_threshold"] is None
+
+
+def test_markdown_numbers_and_bold(store_path):
+    text = table(store_path, "markdown")
+    returns = text.split("### Returns")[1].split("###")[0]
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+            for line in returns.splitlines() if line.startswith("| ") and "Model" not in line and "---" not in line}
+    header = next(line for line in returns.splitlines() if line.startswith("| Model"))
+    assert [c.strip() for c in header.split("|")[2:-1]] == ["Pendulum", "Reacher"]
+    assert list(rows) == ["Deterministic NN", "Deterministic Ensemble", "Oracle (simulator)"]  # oracle last
+    for (env, model), values in KNOWN.items():
+        mean, se, _ = hand_mean_se(values)
+        label = {"det_nn": "Deterministic NN", "det_ensemble": "Deterministic Ensemble", "oracle": "Oracle (simulator)"}[model]
+        cell = rows[label][["pendulum", "reacher"].index(env)]
+        expected = f"{mean:.2f} ± {se:.2f}"
+        best = (model, env) in {("det_ensemble", "pendulum"), ("det_nn", "reacher")}
+        assert cell == (f"**{expected}**" if best else expected)
+    assert rows["Oracle (simulator)"][1] == "—"
+    sample = text.split("### Sample efficiency")[1].split("###")[0]
+    assert "| Deterministic NN | 3 | — |" in sample
+    compute = text.split("### Compute time")[1].split("###")[0]
+    assert "| Deterministic Ensemble | 20 s (2.5×) | 20 s (2.5×) |" in compute
+    assert "| Deterministic NN | 8 s (1.0×) | 8 s (1.0×) |" in compute
+    assert "### Model diagnostic: one_step_mse" in text
+
+
+def test_latex_numbers_and_bold(store_path):
+    text = table(store_path, "latex")
+    returns = text.split("\\end{table*}")[0]
+    for (env, model), values in KNOWN.items():
+        mean, se, _ = hand_mean_se(values)
+        cell = f"{mean:.2f} \\pm {se:.2f}"
+        best = (model, env) in {("det_ensemble", "pendulum"), ("det_nn", "reacher")}
+        assert (f"$\\mathbf{{{cell}}}$" if best else f"${cell}$") in returns
+    assert returns.count("\\mathbf") == 2
+    assert re.search(r"\\hline\nOracle \(simulator\) &", returns)
+    assert text.count("\\begin{tabular}") == text.count("\\end{tabular}") >= 7
+
+
+def test_csv_numbers_and_bold(store_path):
+    rows = list(csv.DictReader(io.StringIO(table(store_path, "csv"))))
+    assert len(rows) == len(KNOWN)
+    for row in rows:
+        mean, se, n = hand_mean_se(KNOWN[(row["task"], row["model"])])
+        assert float(row["mean"]) == pytest.approx(mean, rel=1e-12)
+        assert float(row["se"]) == pytest.approx(se, rel=1e-12)
+        assert int(row["count"]) == n
+        assert row["best"] == str((row["model"], row["task"]) in {("det_ensemble", "pendulum"), ("det_nn", "reacher")})
+
+
+def test_summary_is_the_latest_finished_run_only(store_path):
+    with ResultsStore(store_path) as store:
+        cell = {"env": "reacher", "model": "det_nn", "backend": "mujoco", "profile": "quick"}
+        run = store.start_run(cell=cell, config={**cell, "changed": True}, seeds=[7])
+        for e in range(2):
+            store.add_episode(run, [7], EpisodeEvent(e, np.array([5.0 + e])), wall_s=1.0)
+        store.finish_run(run)
+    with ResultsStore(store_path, readonly=True) as store:
+        cells = {(c.env, c.model): c for c in summarize(store)}
+    assert cells[("reacher", "det_nn")].returns.tolist() == [[5.0, 6.0]]
+    assert math.isnan(cells[("reacher", "det_nn")].robustness)  # one seed: no spread
+
+
+def test_filters_and_empty_store(store_path, tmp_path, capsys):
+    assert cli_main(["table", "--results", str(store_path), "--profile", "paper"]) == 2
+    err = capsys.readouterr().err
+    assert "no finished runs" in err and "profile paper" in err and "finished runs exist for profile quick" in err
+    empty = tmp_path / "empty.db"
+    with ResultsStore(empty) as store:
+        store.start_run(cell={"env": "pendulum", "model": "gp", "backend": "mujoco", "profile": "quick"}, config={}, seeds=[0])
+    before = empty.read_bytes()
+    assert cli_main(["table", "--results", str(empty)]) == 2
+    assert "no finished runs" in capsys.readouterr().err and empty.read_bytes() == before
+    assert cli_main(["table", "--results", str(tmp_path / "nope.db")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "nope.db").exists()
+
+
+def test_table_opens_the_store_read_only(store_path):
+    store_path.chmod(0o444)
+    try:
+        with ResultsStore(store_path, readonly=True) as store:
+            with pytest.raises(Exception, match="read-only"):
+                store.delete_runs([1])
+            assert len(summarize(store)) == len(KNOWN)
+    finally:
+        store_path.chmod(0o644)

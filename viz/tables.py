@@ -1,0 +1,268 @@
+"""Results tables in the paper's Table 1 layout (rows: models, columns: tasks), as markdown, LaTeX, CSV or JSON.
+
+Input is `mbrl_mujoco.results.summarize`'s list of CellSummary; each (profile, backend) group gets its own tables.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+from mbrl_mujoco.results import SAMPLE_EFFICIENCY_FRACTION, CellSummary
+
+FORMATS = ("markdown", "latex", "csv", "json")
+
+MODEL_LABELS = {
+    "det_nn": "Deterministic NN",
+    "det_ensemble": "Deterministic Ensemble",
+    "concrete_dropout": "Concrete Dropout NN",
+    "anchored_ensemble": "Anchored Ensembling",
+    "gp": "Gaussian Process",
+    "oracle": "Oracle (simulator)",
+}
+TASK_LABELS = {
+    "pendulum": "Pendulum",
+    "inverted_pendulum": "InvertedPendulum",
+    "inverted_double_pendulum": "InvertedDoublePendulum",
+    "reacher": "Reacher",
+    "hopper": "Hopper",
+    "half_cheetah": "HalfCheetah",
+}
+REFERENCE_MODELS = ("oracle",)
+"""Rows shown for reference below the models and never bolded: the oracle is an upper bound, not a contender."""
+
+STATISTIC = (
+    "mean return over all episodes and seeds ± standard error of that pooled sample, "
+    "std(ddof=1)/sqrt(seeds × episodes) (the paper's statistic); best learnt model per task in bold"
+)
+
+
+def model_label(name: str) -> str:
+    return MODEL_LABELS.get(name, name)
+
+
+def task_label(name: str) -> str:
+    return TASK_LABELS.get(name, name)
+
+
+@dataclass(frozen=True)
+class Table:
+    """One rendered-independent table: a title, a note, column keys (tasks), rows (models) of cell texts.
+
+    `cells[(model, env)]` is (text, bold); the text uses `±` and `×`, which each format renders its own way.
+    """
+
+    title: str
+    note: str
+    models: list[str]
+    envs: list[str]
+    cells: dict[tuple[str, str], tuple[str, bool]]
+
+
+def group_cells(cells: Sequence[CellSummary]) -> dict[tuple[str, str], list[CellSummary]]:
+    """(profile, backend) → its cells, in the order summarize gave them."""
+    groups: dict[tuple[str, str], list[CellSummary]] = {}
+    for cell in cells:
+        groups.setdefault((cell.profile, cell.backend), []).append(cell)
+    return groups
+
+
+def best_models(cells: Sequence[CellSummary]) -> set[tuple[str, str]]:
+    """(model, env) of the highest mean return per task among the learnt models (ties all count as best)."""
+    best: set[tuple[str, str]] = set()
+    by_env: dict[str, list[CellSummary]] = {}
+    for cell in cells:
+        if cell.model not in REFERENCE_MODELS:
+            by_env.setdefault(cell.env, []).append(cell)
+    for env, group in by_env.items():
+        top = max(c.mean for c in group)
+        best.update((c.model, env) for c in group if c.mean == top)
+    return best
+
+
+def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
+    """Every table of one (profile, backend) group, in the order they are shown."""
+    envs = list(dict.fromkeys(c.env for c in cells))
+    learnt = [m for m in dict.fromkeys(c.model for c in cells) if m not in REFERENCE_MODELS]
+    models = learnt + [m for m in dict.fromkeys(c.model for c in cells) if m in REFERENCE_MODELS]
+    by_key = {(c.model, c.env): c for c in cells}
+    best = best_models(cells)
+    profile, backend = cells[0].profile, cells[0].backend
+    where = f"profile {profile}, backend {backend}"
+
+    def table(title: str, note: str, text: Callable[[CellSummary], str], bold: set | None = None) -> Table:
+        return Table(title=f"{title} ({where})", note=note, models=models, envs=envs,
+                     cells={key: (text(c), key in (bold or ())) for key, c in by_key.items()})
+
+    det_nn_wall = {c.env: c.wall for c in cells if c.model == "det_nn"}
+    first: dict[str, CellSummary] = {}
+    for c in cells:
+        first.setdefault(c.env, c)
+    fraction = round(SAMPLE_EFFICIENCY_FRACTION * 100)
+    tables = [
+        table("Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
+              + ", ".join(f"{task_label(e)} {c.n_episodes}×{c.n_seeds}" for e, c in first.items()),
+              lambda c: f"{_num(c.mean)} ± {_num(c.se)}", best),
+        table("Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
+              "percentile bootstrap interval of their mean (scipy.stats.bootstrap, 10000 resamples)",
+              lambda c: f"± {_num(c.se_seed)} [{_num(c.ci_low)}, {_num(c.ci_high)}]"),
+        table("Sample efficiency", f"episodes before the seed-mean return first reaches {fraction} % of the way "
+              "from the random policy (mean of episode 0 over all models and seeds) to the oracle (its mean over "
+              "episodes 1 onward); — when never reached or without an oracle run",
+              lambda c: "—" if c.episodes_to_threshold is None else str(c.episodes_to_threshold)),
+        table("Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
+              "robust", lambda c: _num(c.robustness)),
+        table("Compute time", "wall-clock of the whole cell (its seeds run together) and relative to det_nn on "
+              "the same task", lambda c: _wall(c.wall, det_nn_wall.get(c.env))),
+        table("Time split", "seconds per episode spent planning / training / simulating",
+              lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True)
+                                   for k in ("planning", "training", "simulation"))),
+    ]
+    names = list(dict.fromkeys(name for c in cells for name in c.diagnostics))
+    for name in names:
+        tables.append(table(f"Model diagnostic: {name}", "mean over the episodes (measured before training on "
+                            "each) and seeds where defined", lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
+    return tables
+
+
+def _num(value: float, *, sig: bool = False) -> str:
+    if value is None or not math.isfinite(value):
+        return "—"
+    if sig:  # small positive quantities (errors, seconds): three significant digits
+        return f"{value:.3g}"
+    return f"{value:.2f}"
+
+
+def _wall(seconds: float, reference: float | None) -> str:
+    text = _seconds(seconds)
+    if reference:
+        ratio = seconds / reference
+        text += f" ({ratio:.1f}×)" if ratio < 10 else f" ({ratio:.0f}×)"
+    return text
+
+
+def _seconds(seconds: float) -> str:
+    if seconds < 100:
+        return f"{seconds:.3g} s"
+    if seconds < 6000:
+        return f"{seconds / 60:.3g} min"
+    return f"{seconds / 3600:.3g} h"
+
+
+# -- formats -------------------------------------------------------------------------------------------------------
+
+
+def render(cells: Sequence[CellSummary], fmt: str) -> str:
+    """All tables of `cells` in format `fmt` (one of FORMATS)."""
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown table format {fmt!r}; valid formats: {', '.join(FORMATS)}")
+    if not cells:
+        raise ValueError("no finished runs to tabulate")
+    if fmt == "csv":
+        return render_csv(cells)
+    if fmt == "json":
+        return render_json(cells)
+    render_one = render_markdown if fmt == "markdown" else render_latex
+    return "\n".join(render_one(t) for group in group_cells(cells).values() for t in build_tables(group))
+
+
+def render_markdown(table: Table) -> str:
+    header = ["Model"] + [task_label(e) for e in table.envs]
+    lines = [f"### {table.title}", "", f"_{table.note}_", "", "| " + " | ".join(header) + " |",
+             "| --- |" + " ---: |" * len(table.envs)]
+    for model in table.models:
+        row = [model_label(model)]
+        for env in table.envs:
+            text, bold = table.cells.get((model, env), ("—", False))
+            row.append(f"**{text}**" if bold else text)
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def render_latex(table: Table) -> str:
+    lines = [
+        "\\begin{table*}[!t]",
+        f"\\caption{{{_latex_text(table.title)}: {_latex_text(table.note)}.}}",
+        "\\begin{center}",
+        "\\begin{tabular}{l" + "c" * len(table.envs) + "}",
+        "\\textbf{Model} & " + " & ".join(f"\\textbf{{{task_label(e)}}}" for e in table.envs) + " \\\\",
+        "\\hline",
+    ]
+    for model in table.models:
+        if model == next((m for m in table.models if m in REFERENCE_MODELS), None):
+            lines.append("\\hline")  # the reference rows below a rule
+        row = [_latex_text(model_label(model))]
+        for env in table.envs:
+            text, bold = table.cells.get((model, env), ("—", False))
+            row.append(_latex_cell(text, bold))
+        lines.append(" & ".join(row) + " \\\\")
+    lines += ["\\end{tabular}", "\\end{center}", "\\end{table*}"]
+    return "\n".join(lines) + "\n"
+
+
+def _latex_cell(text: str, bold: bool) -> str:
+    if text == "—":
+        return "---"
+    math_text = (text.replace("±", "\\pm").replace("×", "\\times").replace("—", "\\text{---}")
+                 .replace(" min", "\\,\\text{min}").replace(" s", "\\,\\text{s}").replace(" h", "\\,\\text{h}")
+                 .replace("%", "\\%"))
+    return f"$\\mathbf{{{math_text}}}$" if bold else f"${math_text}$"
+
+
+def _latex_text(text: str) -> str:
+    for raw, escaped in (("\\", "\\textbackslash{}"), ("&", "\\&"), ("%", "\\%"), ("_", "\\_"), ("#", "\\#"),
+                         ("±", "$\\pm$"), ("×", "$\\times$"), ("—", "---")):
+        text = text.replace(raw, escaped)
+    return text
+
+
+def records(cells: Sequence[CellSummary]) -> list[dict]:
+    """One flat record per (profile, backend, task, model), every statistic in full precision (NaN as None)."""
+    out = []
+    for group in group_cells(cells).values():
+        best = best_models(group)
+        det_nn_wall = {c.env: c.wall for c in group if c.model == "det_nn"}
+        for c in group:
+            record = {
+                "profile": c.profile, "backend": c.backend, "task": c.env, "model": c.model, "run_id": c.run_id,
+                "config_hash": c.config_hash, "seeds": c.n_seeds, "episodes": c.n_episodes, "count": c.count,
+                "mean": c.mean, "se": c.se, "best": (c.model, c.env) in best,
+                "se_seed": c.se_seed, "ci_low": c.ci_low, "ci_high": c.ci_high, "robustness": c.robustness,
+                "episodes_to_threshold": c.episodes_to_threshold, "threshold_fraction": SAMPLE_EFFICIENCY_FRACTION,
+                "random_return": c.random_return, "oracle_return": c.oracle_return,
+                "wall_s": c.wall, "wall_rel_det_nn": c.wall / det_nn_wall[c.env] if det_nn_wall.get(c.env) else None,
+                "wall_per_episode_s": c.wall_per_episode,
+                **{f"time_{k}_s": c.timing.get(k) for k in ("planning", "training", "simulation")},
+                **{f"diag_{k}": v for k, v in c.diagnostics.items()},
+            }
+            out.append({k: _finite_or_none(v) for k, v in record.items()})
+    return out
+
+
+def _finite_or_none(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def render_csv(cells: Sequence[CellSummary]) -> str:
+    rows = records(cells)
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if row.get(k) is None else _csv_value(row[k]) for k in columns})
+    return buffer.getvalue()
+
+
+def _csv_value(value):
+    return repr(value) if isinstance(value, float) else value
+
+
+def render_json(cells: Sequence[CellSummary]) -> str:
+    return json.dumps({"statistic": STATISTIC, "cells": records(cells)}, indent=2) + "\n"
