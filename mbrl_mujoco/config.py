@@ -291,9 +291,8 @@ def parse_value(key: str, raw: str, kind: Any) -> Any:
     else:
         raise TypeError(f"setting {key!r} has a type that --set cannot parse: {kind}")
     names = {int: "an integer", float: "a finite number", bool: "true or false", str: "a non-empty string"}
-    expected = (
-        f"comma-separated {names.get(args[0], args[0])}s, e.g. 64,64" if origin is tuple else names.get(kind, str(kind))
-    )
+    plurals = {int: "integers", float: "numbers", str: "strings"}
+    expected = f"comma-separated {plurals[args[0]]}, e.g. 64,64" if origin is tuple else names[kind]
     raise ValueError(f"bad value {raw!r} for setting {key!r}: expected {expected}")
 
 

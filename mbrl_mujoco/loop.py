@@ -278,7 +278,7 @@ def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
                 )
         clock["diagnostics"] += time.perf_counter() - tic
         buffer.extend(*episode_data)
-        clock["total"] = time.perf_counter() - start
+        clock["wall"] = time.perf_counter() - start
 
         result.returns[episode] = returns
         result.diagnostics.append(diagnostics)

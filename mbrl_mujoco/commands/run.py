@@ -1,0 +1,181 @@
+"""`mbrl-mujoco run`: one cell (task × model × seeds) of the benchmark, every episode stored as it finishes."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
+from mbrl_mujoco.events import BaseObserver, EpisodeEvent, Observer
+from mbrl_mujoco.models import MODEL_NAMES
+from mbrl_mujoco.sim import BACKENDS
+from mbrl_mujoco.tasks import TASK_NAMES
+
+HELP = "Run one cell (task × model × seeds) of the benchmark and store every episode."
+
+DEFAULT_RESULTS = Path("runs/results.db")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, e.g. 0,1,2, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, e.g. 0,1,2, got {text!r}")
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be distinct, got {text!r}")
+    return seeds
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--env", required=True, choices=TASK_NAMES, metavar="ENV", help=f"task: {', '.join(TASK_NAMES)}")
+    parser.add_argument("--model", required=True, choices=MODEL_NAMES, metavar="MODEL", help=f"model: {', '.join(MODEL_NAMES)}")
+    seeds = parser.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", type=_seed_list, help="comma-separated seeds, e.g. 0,1,2,3,4")
+    seeds.add_argument("--n-seeds", type=_positive_int, default=5, help="seeds 0 … N−1 (default 5)")
+    parser.add_argument("--episodes", type=_positive_int, help="episodes per seed, the first random (default: the profile's)")
+    parser.add_argument("--profile", choices=PROFILES, default="paper", help="paper (faithful, default) or quick (laptop-sized)")
+    parser.add_argument("--device", choices=DEVICES, default="auto", help="auto (cuda if visible, default), cpu or cuda")
+    parser.add_argument("--backend", choices=BACKENDS, default="mujoco", help="simulator (default mujoco)")
+    parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS, metavar="PATH", help=f"results store (default {DEFAULT_RESULTS})")
+    parser.add_argument("--no-store", action="store_true", help="store nothing (a dry run that still prints the returns)")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
+        help="override a setting, e.g. planner.n_sequences=100, model.hidden=64,64, task_options.height_mode=mbbl "
+        "(repeatable; `mbrl-mujoco models --keys` lists the keys)",
+    )
+    parser.add_argument("--threads", type=_positive_int, help="torch CPU threads (default: torch's own choice)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    for hook in ARGUMENT_HOOKS:
+        hook(parser)
+    parser.set_defaults(run_parser=parser)
+
+
+def resolve(args: argparse.Namespace) -> RunConfig:
+    """The run's configuration from the parsed arguments; ValueError for anything invalid."""
+    seeds = args.seeds if args.seeds is not None else tuple(range(args.n_seeds))
+    return resolve_config(
+        args.env, args.model, profile=args.profile, seeds=seeds, episodes=args.episodes,
+        device=args.device, backend=args.backend, overrides=parse_set(args.settings),
+    )
+
+
+class ProgressBar(BaseObserver):
+    """A tqdm bar over the run's episodes showing the latest episode's mean return over the seeds."""
+
+    def __init__(self, config: RunConfig):
+        self.config = config
+        self.bar = None
+
+    def on_run_start(self, config, seeds) -> None:
+        from tqdm import tqdm
+
+        label = f"{self.config.env}/{self.config.model.name} ×{len(seeds)}"
+        self.bar = tqdm(total=self.config.episodes, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True)
+
+    def on_episode(self, event: EpisodeEvent) -> None:
+        self.bar.set_postfix(ret=f"{float(np.mean(event.returns)):.1f}", refresh=False)
+        self.bar.update(1)
+
+    def on_run_end(self, error) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _Collect(BaseObserver):
+    """The returns as they arrive, for the summary printed at the end (also after a failure)."""
+
+    def __init__(self):
+        self.returns: list[np.ndarray] = []
+
+    def on_episode(self, event: EpisodeEvent) -> None:
+        self.returns.append(np.asarray(event.returns))
+
+
+def _store_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> Observer | None:
+    if args.no_store:
+        return None
+    from mbrl_mujoco.results import StoreWriter
+
+    return StoreWriter(context["store"], config_to_dict(config), config.seeds, config_hash=config_hash(config))
+
+
+def _progress_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> Observer | None:
+    return None if args.no_progress else ProgressBar(config)
+
+
+ObserverFactory = Callable[[argparse.Namespace, RunConfig, dict], "Observer | None"]
+OBSERVER_FACTORIES: list[ObserverFactory] = [_store_observer, _progress_observer]
+"""What the run reports to, each built from the arguments (None: not wanted). A new observer (e.g. a rerun recorder
+for `--record PATH.rrd`) is one ARGUMENT_HOOKS entry adding its flag plus one factory here. `context` holds what
+main() opened before the run (the store, under "store")."""
+ARGUMENT_HOOKS: list[Callable[[argparse.ArgumentParser], None]] = []
+
+
+def main(args: argparse.Namespace) -> int:
+    parser: argparse.ArgumentParser = args.run_parser
+    try:
+        config = resolve(args)
+    except ValueError as err:
+        parser.error(str(err))  # exits with status 2 before any work
+    context: dict = {}
+    if not args.no_store:
+        from mbrl_mujoco.results import ResultsStore, StoreError
+
+        try:
+            args.results.parent.mkdir(parents=True, exist_ok=True)
+            context["store"] = ResultsStore(args.results)
+        except (StoreError, OSError) as err:
+            parser.error(f"cannot use results store {args.results}: {err}")
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
+
+    from mbrl_mujoco.loop import run_cell
+
+    collect = _Collect()
+    observers = [o for factory in OBSERVER_FACTORIES if (o := factory(args, config, context)) is not None]
+    try:
+        run_cell(config, [*observers, collect])
+    except KeyboardInterrupt:
+        print("\ninterrupted; the episodes finished so far are stored", file=sys.stderr)
+        return 130
+    except Exception as err:  # recorded by the store writer with its traceback
+        print(f"run failed after {len(collect.returns)} episodes: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if "store" in context:
+            context["store"].close()
+    _summary(config, np.stack(collect.returns), None if args.no_store else args.results)
+    return 0
+
+
+def _summary(config: RunConfig, returns: np.ndarray, results: Path | None) -> None:
+    """Mean return over all episodes and seeds ± its standard error (the paper's Table 1), then per seed."""
+    flat = returns.reshape(-1)
+    sem = flat.std(ddof=1) / math.sqrt(flat.size) if flat.size > 1 else float("nan")
+    print(
+        f"{config.env} / {config.model.name} ({config.profile}): mean return {flat.mean():.2f} ± {sem:.2f} "
+        f"over {returns.shape[0]} episodes × {returns.shape[1]} seeds"
+    )
+    for seed, row in zip(config.seeds, returns.T):
+        print(f"  seed {seed}: mean {row.mean():.2f}, last episode {row[-1]:.2f}")
+    if results is not None:
+        print(f"stored in {results}")
