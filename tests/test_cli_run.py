@@ -1,0 +1,244 @@
+"""`mbrl-mujoco run` and `mbrl-mujoco models`: validation before any work, stored results, failures, overrides."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import mbrl_mujoco.loop as loop
+from mbrl_mujoco.cli import main
+from mbrl_mujoco.config import (
+    PAPER_HIDDEN,
+    ModelConfig,
+    PlannerConfig,
+    TrainConfig,
+    config_from_dict,
+    config_hash,
+    config_to_dict,
+    override_keys,
+    resolve_config,
+)
+from mbrl_mujoco.models.base import ModelDiverged
+from mbrl_mujoco.results import ResultsStore
+
+SMALL = ["--profile", "quick", "--episodes", "2", "--n-seeds", "2", "--set", "planner.n_sequences=20",
+         "--set", "planner.horizon=4", "--no-progress", "--threads", "1"]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
+def run(argv, capsys):
+    """Exit code, stdout and stderr of `mbrl-mujoco run ...` (argparse errors exit through SystemExit)."""
+    try:
+        code = main(["run", *argv])
+    except SystemExit as exit_:
+        code = exit_.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Bad input fails before any work
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--env", "pendulumm", "--model", "det_nn"], "invalid choice: 'pendulumm' (choose from 'pendulum'"),
+        (["--env", "pendulum", "--model", "mlp"], "invalid choice: 'mlp' (choose from 'det_nn', 'det_ensemble'"),
+        (["--env", "pendulum", "--model", "det_nn", "--n-seeds", "0"], "--n-seeds: expected a positive integer, got 0"),
+        (["--env", "pendulum", "--model", "det_nn", "--episodes", "-1"], "--episodes: expected a positive integer, got -1"),
+        (["--env", "pendulum", "--model", "det_nn", "--seeds", "0,x"], "--seeds: expected comma-separated"),
+        (["--env", "pendulum", "--model", "det_nn", "--seeds", "1", "--n-seeds", "2"], "not allowed with argument"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "planner.n_sequences"], "malformed setting 'planner.n_sequences'"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "planner.sequences=5"], "unknown setting 'planner.sequences'; valid keys: model.hidden"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "planner.n_sequences=many"], "bad value 'many' for setting 'planner.n_sequences': expected an integer"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "model.hidden=64,x"], "expected comma-separated integers"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "dtype=float16"], "unknown dtype 'float16'; valid dtypes: float32, float64"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "episodes=0"], "episodes must be at least 1"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "task_options.height_mode=mbbl"], "task 'pendulum' takes the options"),
+        (["--env", "pendulum", "--model", "gp", "--set", "model.gp_mode=tuned"], "unknown gp_mode 'tuned'; valid modes: faithful, fitted"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "seeds=1"], "unknown setting 'seeds'"),
+    ],
+)
+def test_bad_input_fails_before_any_work(argv, message, capsys, tmp_path, monkeypatch):
+    def no_work(*args, **kwargs):
+        raise AssertionError("the run started despite bad input")
+
+    monkeypatch.setattr(loop, "run_cell", no_work)
+    store = tmp_path / "results.db"
+    code, out, err = run([*argv, "--results", str(store)], capsys)
+    assert code == 2
+    assert message in err, err
+    assert not store.exists()  # nothing was created either
+
+
+def test_foreign_results_file_fails_before_work(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(loop, "run_cell", lambda *a, **k: pytest.fail("ran"))
+    foreign = tmp_path / "notes.txt"
+    foreign.write_text("not a database")
+    code, _, err = run(["--env", "pendulum", "--model", "det_nn", "--results", str(foreign)], capsys)
+    assert code == 2 and "not a results store" in err
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Runs and what they store
+
+
+def test_same_command_twice_same_numbers(capsys, tmp_path):
+    store_path = tmp_path / "r.db"
+    argv = ["--env", "pendulum", "--model", "det_nn", "--results", str(store_path), *SMALL]
+    for _ in range(2):
+        code, out, err = run(argv, capsys)
+        assert code == 0, err
+        assert "mean return" in out and "seed 1" in out
+    with ResultsStore(store_path, readonly=True) as store:
+        runs = store.runs()
+        assert [r.status for r in runs] == ["done", "done"]
+        assert runs[0].config_hash == runs[1].config_hash
+        first, second = store.episodes(runs[0].id), store.episodes(runs[1].id)
+        assert first.returns.shape == (2, 2) and np.isfinite(first.returns).all()
+        np.testing.assert_array_equal(first.returns, second.returns)
+        config = config_from_dict(runs[0].config)
+        assert config.planner.n_sequences == 20 and config.seeds == (0, 1) and config.profile == "quick"
+        assert config_hash(config) == runs[0].config_hash
+        assert "one_step_mse" in first.diagnostics and "planning" in first.timing
+
+
+def test_diverging_model_marks_the_run_failed_and_keeps_its_episodes(capsys, tmp_path, monkeypatch):
+    real_build = loop.build_model
+
+    def build(config, task, generators):
+        model = real_build(config, task, generators)
+        calls = []
+
+        def fit(inputs, targets):
+            calls.append(1)
+            if len(calls) == 2:
+                raise ModelDiverged("non-finite loss in epoch 2")
+            return type(model).fit(model, inputs, targets)
+
+        model.fit = fit
+        return model
+
+    monkeypatch.setattr(loop, "build_model", build)
+    store_path = tmp_path / "r.db"
+    argv = ["--env", "pendulum", "--model", "det_nn", "--results", str(store_path), *SMALL, "--episodes", "4"]
+    code, _, err = run(argv, capsys)
+    assert code == 1
+    assert "ModelDiverged: non-finite loss in epoch 2" in err
+    with ResultsStore(store_path, readonly=True) as store:
+        (record,) = store.runs()
+        assert record.status == "failed" and "ModelDiverged" in record.error and "non-finite loss" in record.error
+        episodes = store.episodes(record.id)
+        assert episodes.returns.shape == (2, 2)  # episodes 0 and 1 were stored before the second fit failed
+        assert np.isfinite(episodes.returns).all()
+
+
+def test_no_store_runs_without_a_file(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = run(["--env", "pendulum", "--model", "oracle", "--no-store", *SMALL, "--episodes", "1"], capsys)
+    assert code == 0 and "mean return" in out and "stored in" not in out
+    assert not (tmp_path / "runs").exists()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Configuration: profiles, overrides, hashing
+
+
+def test_paper_profile_is_the_papers_procedure():
+    for env, table in PAPER_HIDDEN.items():
+        for model in ("det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble", "gp", "oracle"):
+            config = resolve_config(env, model, profile="paper", seeds=range(5), device="cpu")
+            assert config.planner == PlannerConfig(n_sequences=500, horizon=20, epsilon=0.01, n_explore_candidates=50)
+            assert config.buffer_size == 2000 and config.dtype == "float32" and config.seeds == (0, 1, 2, 3, 4)
+            assert config.model.train == TrainConfig(lr=1e-3, batch_size=32, max_epochs=30, val_fraction=0.1, patience=10)
+            assert not config.model.standardize
+            if model in table:
+                layers, width = table[model]
+                assert config.model.hidden == (width,) * layers
+            assert config.model.members == (5 if model in ("det_ensemble", "anchored_ensemble") else 1)
+    assert resolve_config("pendulum", "concrete_dropout", profile="paper", seeds=(0,), device="cpu").model.mc_samples == 20
+    assert resolve_config("reacher", "gp", profile="paper", seeds=(0,), device="cpu").model.gp_mode == "faithful"
+    episodes = {"pendulum": 50, "inverted_pendulum": 35, "inverted_double_pendulum": 100, "reacher": 50, "hopper": 100, "half_cheetah": 100}
+    for env, n in episodes.items():
+        assert resolve_config(env, "det_nn", profile="paper", seeds=(0,), device="cpu").episodes == n
+
+
+def test_quick_profile_is_smaller_but_the_same_algorithm():
+    paper = resolve_config("half_cheetah", "concrete_dropout", profile="paper", seeds=(0,), device="cpu")
+    quick = resolve_config("half_cheetah", "concrete_dropout", profile="quick", seeds=(0,), device="cpu")
+    assert quick.episodes < paper.episodes and quick.planner.n_sequences < paper.planner.n_sequences
+    assert quick.model.mc_samples < paper.model.mc_samples and sum(quick.model.hidden) < sum(paper.model.hidden)
+    assert quick.planner.epsilon == paper.planner.epsilon and quick.buffer_size == paper.buffer_size
+    assert quick.model.gp_mode == paper.model.gp_mode and quick.model.standardize == paper.model.standardize
+
+
+def test_overrides_parse_by_field_type():
+    config = resolve_config(
+        "hopper", "gp", profile="quick", seeds=(0,), device="cpu",
+        overrides={
+            "planner.n_sequences": "100", "model.hidden": "64, 64", "model.train.max_epochs": "5",
+            "model.gp_mode": "fitted", "task_options.height_mode": "mbbl", "episodes": "3", "dtype": "float64",
+            "model.standardize": "true", "planner.epsilon": "0.05", "model.train.lr": "3e-4",
+        },
+    )
+    assert config.planner.n_sequences == 100 and config.model.hidden == (64, 64)
+    assert config.model.train.max_epochs == 5 and config.model.train.lr == 3e-4
+    assert config.model.gp_mode == "fitted" and config.task_options == {"height_mode": "mbbl"}
+    assert config.episodes == 3 and config.dtype == "float64" and config.model.standardize is True
+    assert config.planner.epsilon == 0.05
+    assert "task_options.<name>" in override_keys() and "model.name" not in override_keys()
+
+
+def test_config_round_trips_through_json_and_hashes_stably():
+    config = resolve_config("hopper", "det_ensemble", profile="paper", seeds=(4, 2), device="cpu",
+                            overrides={"task_options.height_mode": "mbbl"})
+    data = json.loads(json.dumps(config_to_dict(config)))
+    assert config_from_dict(data) == config
+    assert config_hash(config_from_dict(data)) == config_hash(config)
+    other = resolve_config("hopper", "det_ensemble", profile="paper", seeds=(4, 2), device="cpu")
+    assert config_hash(other) != config_hash(config)
+    assert len(config_hash(config)) == 64
+
+
+def test_resolve_config_errors_list_the_valid_choices():
+    with pytest.raises(ValueError, match="valid tasks: pendulum, inverted_pendulum"):
+        resolve_config("cartpole", "det_nn", profile="paper", seeds=(0,))
+    with pytest.raises(ValueError, match="valid models: det_nn, det_ensemble"):
+        resolve_config("pendulum", "bnn", profile="paper", seeds=(0,))
+    with pytest.raises(ValueError, match="valid profiles: paper, quick"):
+        resolve_config("pendulum", "det_nn", profile="fast", seeds=(0,))
+    with pytest.raises(ValueError, match="seeds must be a non-empty"):
+        resolve_config("pendulum", "det_nn", profile="paper", seeds=())
+    with pytest.raises(ValueError, match="episodes must be at least 1"):
+        resolve_config("pendulum", "det_nn", profile="paper", seeds=(0,), episodes=0)
+    with pytest.raises(ValueError, match="valid devices: auto, cpu, cuda"):
+        resolve_config("pendulum", "det_nn", profile="paper", seeds=(0,), device="tpu")
+    assert resolve_config("pendulum", "det_nn", profile="paper", seeds=(0,)).device in ("cpu", "cuda")
+    assert ModelConfig(name="det_nn").members == 1  # the dataclasses themselves stay plain
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# `mbrl-mujoco models`
+
+
+def test_models_command_lists_settings_per_profile(capsys):
+    assert main(["models", "--env", "half_cheetah"]) == 0
+    out = capsys.readouterr().out
+    assert "1024×1024×1024" in out and "concrete_dropout" in out and "quick" in out and "paper" in out
+    assert main(["models", "--env", "pendulum", "--profile", "paper", "--format", "json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["model"]["name"] for r in rows} == {"det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble", "gp", "oracle"}
+    ensemble = next(r for r in rows if r["model"]["name"] == "det_ensemble")
+    assert ensemble["model"]["members"] == 5 and ensemble["model"]["hidden"] == [32, 32] and ensemble["episodes"] == 50
+    assert main(["models", "--keys"]) == 0
+    assert "planner.n_sequences" in capsys.readouterr().out.split()

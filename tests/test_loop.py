@@ -1,0 +1,254 @@
+"""The MBRL loop: replay buffer, prediction diagnostics, events, seed independence, failures."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+import mbrl_mujoco.loop as loop
+from mbrl_mujoco.config import ModelConfig, PlannerConfig, config_hash, config_to_dict, resolve_config
+from mbrl_mujoco.events import BaseObserver
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction
+from mbrl_mujoco.loop import ReplayBuffer, prediction_diagnostics, run_cell
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def small(env="pendulum", model="det_nn", seeds=(0, 1), episodes=2, **overrides):
+    """A small quick-profile cell: few sequences, a short horizon."""
+    settings = {"planner.n_sequences": "30", "planner.horizon": "5", **overrides}
+    return resolve_config(env, model, profile="quick", seeds=seeds, episodes=episodes, device="cpu", overrides=settings)
+
+
+class Recorder(BaseObserver):
+    def __init__(self, wants_steps=False):
+        self.wants_steps = wants_steps
+        self.calls, self.steps, self.episodes, self.error = [], [], [], "not called"
+
+    def on_run_start(self, config, seeds):
+        self.calls.append("start")
+        self.config, self.seeds = config, seeds
+
+    def on_step(self, event):
+        self.steps.append(event)
+
+    def on_episode(self, event):
+        self.calls.append("episode")
+        self.episodes.append(event)
+
+    def on_run_end(self, error):
+        self.calls.append("end")
+        self.error = error
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Replay buffer
+
+
+def test_replay_buffer_keeps_the_last_transitions_in_order():
+    buffer = ReplayBuffer(2, 7, 1, 1, device="cpu", dtype=torch.float64)
+    reference: list[float] = []
+    counter = 0
+    for length in (3, 2, 4, 9, 1):
+        values = torch.arange(counter, counter + length, dtype=torch.float64)
+        counter += length
+        obs = torch.stack([values, -values])[..., None]  # seed 1 holds the negatives
+        buffer.extend(obs, obs * 10, obs + 0.5)
+        reference = (reference + values.tolist())[-7:]
+        o, a, n = buffer.transitions()
+        assert len(buffer) == len(reference)
+        np.testing.assert_array_equal(o[0, :, 0], reference)
+        np.testing.assert_array_equal(o[1, :, 0], [-v for v in reference])
+        np.testing.assert_array_equal(a[0, :, 0], [10 * v for v in reference])
+        inputs, targets = buffer.training_data()
+        assert inputs.shape == (2, len(reference), 2)
+        np.testing.assert_allclose(targets, 0.5)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Prediction diagnostics
+
+
+class Shift(DynamicsModel):
+    """Δs = a + bias, with a constant per-dimension variance (epistemic = aleatoric = var / 2), or none."""
+
+    def __init__(self, n_seeds, dim, bias=0.0, var=None):
+        super().__init__(
+            in_dim=2 * dim, out_dim=dim, config=ModelConfig(name="shift"),
+            generators=[torch.Generator() for _ in range(n_seeds)], dtype=torch.float64,
+        )
+        self.bias, self.var = bias, var
+
+    def fit(self, inputs, targets):
+        return FitReport(np.zeros(self.n_seeds), np.zeros(self.n_seeds), np.zeros(self.n_seeds))
+
+    def predict(self, inputs, *, variance=True):
+        mean = inputs[..., self.out_dim :] + self.bias
+        if self.var is None:
+            return Prediction(mean, None, None)
+        half = torch.full_like(mean, self.var / 2)
+        return Prediction(mean, half, half.clone())
+
+
+def test_prediction_diagnostics_against_hand_computation():
+    rng = np.random.default_rng(0)
+    s, t, d, h = 2, 12, 2, 4
+    obs = torch.tensor(rng.normal(size=(s, t, d)))
+    actions = torch.tensor(rng.normal(size=(s, t, d)))
+    next_obs = obs + actions  # what Shift(bias=0) predicts exactly
+    exact = prediction_diagnostics(Shift(s, d), obs, actions, next_obs, h)
+    np.testing.assert_allclose(exact["one_step_mse"], 0, atol=1e-24)
+    assert np.isnan(exact["nll"]).all() and np.isnan(exact["coverage_95"]).all()
+    # the true trajectory is not open-loop consistent (obs are random), so the open-loop error is not 0:
+    # reference: from each start roll s ← s + a along the executed actions, compare after h steps
+    expected = np.zeros(s)
+    for k in range(s):
+        errors = []
+        for i in range(t - h + 1):
+            state = obs[k, i].numpy().copy()
+            for j in range(h):
+                state = state + actions[k, i + j].numpy()
+            errors.append(((state - next_obs[k, i + h - 1].numpy()) ** 2).mean())
+        expected[k] = np.mean(errors)
+    np.testing.assert_allclose(exact["open_loop_mse"], expected, rtol=1e-12)
+
+    biased = prediction_diagnostics(Shift(s, d, bias=0.1, var=0.04), obs, actions, next_obs, h)
+    np.testing.assert_allclose(biased["one_step_mse"], 0.01, rtol=1e-12)
+    nll = 0.5 * (np.log(2 * np.pi * 0.04) + 0.01 / 0.04)
+    np.testing.assert_allclose(biased["nll"], nll, rtol=1e-12)
+    np.testing.assert_allclose(biased["coverage_95"], 1.0)  # |error| 0.1 < 1.96 · 0.2
+    narrow = prediction_diagnostics(Shift(s, d, bias=0.1, var=0.0004), obs, actions, next_obs, h)
+    np.testing.assert_allclose(narrow["coverage_95"], 0.0)  # |error| 0.1 > 1.96 · 0.02
+    short = prediction_diagnostics(Shift(s, d), obs[:, :3], actions[:, :3], next_obs[:, :3], h)
+    assert np.isnan(short["open_loop_mse"]).all()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The loop
+
+
+def test_events_returns_and_diagnostics():
+    config = small(episodes=3)
+    steps, episodes = Recorder(wants_steps=True), Recorder()
+    result = run_cell(config, [steps, episodes])
+    horizon = 200
+    assert episodes.calls == ["start", "episode", "episode", "episode", "end"] and episodes.error is None
+    assert episodes.config == config_to_dict(config) and episodes.seeds == [0, 1]
+    assert episodes.steps == [] and len(steps.steps) == 3 * horizon
+    first, later = steps.steps[0], steps.steps[horizon]
+    assert first.plan is None and first.explored.all()
+    assert later.plan is not None and later.plan.actions.shape == (2, 5, 1)
+    assert later.plan.epistemic is None  # det_nn has none
+    for event in steps.steps[horizon:]:  # executed = the plan's first action unless explored
+        planned = event.plan.actions[:, 0]
+        np.testing.assert_allclose(event.action[~event.explored], planned[~event.explored])
+    # consecutive steps chain, and the episode return is the sum of the per-step rewards r(s_t, a_t)
+    for e, event in enumerate(episodes.episodes):
+        ep_steps = steps.steps[e * horizon : (e + 1) * horizon]
+        for a, b in zip(ep_steps, ep_steps[1:]):
+            np.testing.assert_array_equal(a.next_obs, b.obs)
+        np.testing.assert_allclose(event.returns, sum(s.reward for s in ep_steps), rtol=1e-12)
+        np.testing.assert_allclose(result.returns[e], event.returns)
+        assert set(event.timing) >= {"planning", "simulation", "diagnostics", "wall"}
+        assert ("training" in event.timing) == (e > 0)
+        assert event.timing["wall"] >= event.timing["planning"] + event.timing["simulation"]
+        assert set(event.diagnostics) >= set(loop.DIAGNOSTICS)
+    assert np.isnan(episodes.episodes[0].diagnostics["one_step_mse"]).all()  # no model before episode 0
+    later_diag = episodes.episodes[2].diagnostics
+    assert np.isfinite(later_diag["one_step_mse"]).all() and np.isfinite(later_diag["open_loop_mse"]).all()
+    assert np.isnan(later_diag["nll"]).all()  # det_nn has no variance
+    assert (later_diag["train_epochs"] >= 1).all()
+
+
+def test_probabilistic_model_reports_calibration():
+    recorder = Recorder(wants_steps=True)
+    run_cell(small(model="det_ensemble", episodes=2, seeds=(0,)), [recorder])
+    diag = recorder.episodes[1].diagnostics
+    assert np.isfinite(diag["nll"]).all() and 0 <= diag["coverage_95"][0] <= 1
+    assert recorder.steps[-1].plan.epistemic.shape == (1, 5, 3)
+
+
+def test_oracle_predicts_exactly():
+    recorder = Recorder()
+    run_cell(small(model="oracle", episodes=2, seeds=(0, 1)), [recorder])
+    diag = recorder.episodes[1].diagnostics
+    np.testing.assert_allclose(diag["one_step_mse"], 0, atol=1e-20)
+    np.testing.assert_allclose(diag["open_loop_mse"], 0, atol=1e-20)
+    assert np.isnan(diag["nll"]).all()
+
+
+@pytest.mark.parametrize(
+    "env, model",
+    [("pendulum", "det_nn"), ("reacher", "det_ensemble"), ("reacher", "concrete_dropout"), ("reacher", "oracle"), ("reacher", "gp")],
+)
+def test_seed_independence(env, model):
+    # ε raised so that seeds explore often, each on its own coin: the streams must not leak across seeds.
+    # The reacher's 50-step episodes keep the stochastic models (dropout masks every pass) cheap.
+    settings = {"dtype": "float64", "planner.epsilon": "0.3", "planner.n_sequences": "20", "planner.horizon": "4"}
+    alone = run_cell(small(env, model, seeds=(3,), episodes=3, **settings))
+    beside = run_cell(small(env, model, seeds=(0, 1, 2, 3, 4), episodes=3, **settings))
+    np.testing.assert_allclose(alone.returns[:, 0], beside.returns[:, 3], rtol=0, atol=1e-6)
+    assert not np.allclose(beside.returns[:, 3], beside.returns[:, 2])  # and the seeds do differ
+
+
+def test_same_config_same_numbers():
+    config = small(episodes=2, seeds=(0, 1))
+    first, second = run_cell(config), run_cell(config)
+    np.testing.assert_array_equal(first.returns, second.returns)
+    assert config_hash(config) == config_hash(dataclasses.replace(config))
+
+
+def test_diverging_model_fails_the_run_and_keeps_the_reported_episodes(monkeypatch):
+    real_build = loop.build_model
+
+    def build(config, task, generators):
+        model = real_build(config, task, generators)
+        fits = []
+
+        def fit(inputs, targets):
+            fits.append(1)
+            if len(fits) == 2:
+                raise ModelDiverged("loss became NaN in epoch 3")
+            return type(model).fit(model, inputs, targets)
+
+        model.fit = fit
+        return model
+
+    monkeypatch.setattr(loop, "build_model", build)
+    recorder = Recorder()
+    with pytest.raises(ModelDiverged, match="NaN"):
+        run_cell(small(episodes=4), [recorder])
+    assert [e.episode for e in recorder.episodes] == [0, 1]
+    assert isinstance(recorder.error, ModelDiverged) and recorder.calls[-1] == "end"
+
+
+def test_random_first_episode_uses_no_model(monkeypatch):
+    class Untouchable(Shift):
+        def predict(self, inputs, *, variance=True):
+            raise AssertionError("the model was asked in the random episode")
+
+        def imagine(self, *args, **kwargs):
+            raise AssertionError("the model was asked in the random episode")
+
+    monkeypatch.setattr(loop, "build_model", lambda config, task, gens: Untouchable(len(gens), 3))
+    result = run_cell(small(episodes=1))
+    assert result.returns.shape == (1, 2) and (result.returns < 0).all()
+
+
+@pytest.mark.slow
+def test_oracle_with_the_papers_planner_swings_the_pendulum_up():
+    config = resolve_config("pendulum", "oracle", profile="paper", seeds=(0,), episodes=11, device="cpu")
+    assert config.planner == PlannerConfig(n_sequences=500, horizon=20)
+    result = run_cell(config)
+    planned = result.returns[1:, 0]
+    print("oracle pendulum planned returns:", np.round(planned, 1), "mean", planned.mean())
+    assert planned.mean() > -350
