@@ -323,3 +323,51 @@ def test_every_geom_draws_and_observations_map_back_to_the_task_point(name):
     # A whole trajectory from its first configuration: exact but for the root x, which integrates ẋ.
     along = kinematics.points_from_qpos(qpos_from_obs(observations, qpos[0], task.dt))
     np.testing.assert_allclose(along, points, atol=0.05 * (1 + np.ptp(points[:, 0])))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The command line: `mbrl-mujoco run --record PATH.rrd`
+
+QUICK = ["run", "--env", "pendulum", "--model", "oracle", "--profile", "quick", "--seeds", "0,1", "--episodes", "2",
+         "--set", "planner.n_sequences=16", "--set", f"planner.horizon={HORIZON}", "--no-progress"]
+
+
+def _cli_error(argv, capsys) -> str:
+    from mbrl_mujoco.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--record", "{tmp}/run.txt"], r"ending in \.rrd"),
+        (["--record", "{tmp}/missing/run.rrd"], "does not exist"),
+        (["--record", "/proc/run.rrd"], "cannot be written"),
+        (["--record", "{tmp}/run.rrd", "--record-episodes", "first"], "'last', 'all' or comma-separated"),
+        (["--record", "{tmp}/run.rrd", "--record-episodes", "1,2"], "there is no episode 2"),
+        (["--record", "{tmp}/run.rrd", "--record-seed", "7"], r"--record-seed 7 is not one of the run's seeds \[0, 1\]"),
+        (["--record-seed", "1"], "--record-seed needs --record"),
+    ],
+)
+def test_cli_refuses_bad_record_options_before_the_run(tmp_path, capsys, extra, message):
+    import re
+
+    argv = QUICK + ["--results", str(tmp_path / "results.db")] + [a.format(tmp=tmp_path) for a in extra]
+    assert re.search(message, _cli_error(argv, capsys))
+    assert not list(tmp_path.glob("*.rrd")), "no recording was started"
+
+
+def test_cli_records_the_chosen_seeds_last_episode(tmp_path, task):
+    from mbrl_mujoco.cli import main
+
+    path = tmp_path / "cli.rrd"
+    assert main(QUICK + ["--no-store", "--record", str(path), "--record-seed", "1"]) == 0
+    temporal, static = read_rrd(path)
+    rows = temporal["/obs/cos_theta/executed"]
+    assert len(rows) == task.horizon and {r["episode"] for r in rows} == {1}
+    assert len(temporal["/world/plan"]) == task.horizon
+    assert "seed 1" in static["/about"]["TextDocument:text"][0]

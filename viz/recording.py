@@ -29,7 +29,6 @@ instant; the observation series show the state before the step, as the planner s
 from __future__ import annotations
 
 import os
-import tempfile
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +41,9 @@ import rerun.blueprint as rrb
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent, StepEvent
 from mbrl_mujoco.tasks import Task
 from mbrl_mujoco.viz.geometry import body_entity, geom_archetypes, task_view
+from mbrl_mujoco.viz.record_options import EpisodeSelection, check_record_path
+
+__all__ = ["EpisodeSelection", "RerunRecorder", "check_record_path"]
 
 APPLICATION_ID = "mbrl_mujoco"
 BAND_SIGMAS = 2.0
@@ -51,60 +53,6 @@ _EXECUTED, _PLANNED, _BAND = (40, 40, 40), (230, 120, 20), (240, 190, 140)
 _RUNNER, _TRAIL = (130, 130, 150), (90, 170, 90)
 _LINE = rr.components.Radius.ui_points(1.5)
 _THIN_LINE = rr.components.Radius.ui_points(0.75)
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Options, validated before a run starts
-
-
-@dataclass(frozen=True)
-class EpisodeSelection:
-    """Which episodes to record: `mode` 'last', 'all', or 'list' (then `episodes`, 0-based)."""
-
-    mode: str = "last"
-    episodes: frozenset[int] = frozenset()
-
-    @classmethod
-    def parse(cls, text: str | EpisodeSelection) -> EpisodeSelection:
-        """'last', 'all', or comma-separated 0-based episode numbers such as '0,5,9'."""
-        if isinstance(text, EpisodeSelection):
-            return text
-        text = str(text).strip().lower()
-        if text in ("last", "all"):
-            return cls(text)
-        try:
-            episodes = frozenset(int(part) for part in text.split(","))
-        except ValueError:
-            raise ValueError(
-                f"--record-episodes must be 'last', 'all' or comma-separated episode numbers like '0,5,9'; got {text!r}"
-            ) from None
-        if min(episodes) < 0:
-            raise ValueError(f"--record-episodes numbers are 0-based and must not be negative; got {text!r}")
-        return cls("list", episodes)
-
-    def __str__(self) -> str:
-        return ",".join(map(str, sorted(self.episodes))) if self.mode == "list" else self.mode
-
-
-def check_record_path(path: str | os.PathLike) -> Path:
-    """`path` as a Path if a recording can be written there; else ValueError saying why (before any work)."""
-    path = Path(path)
-    if path.suffix != ".rrd":
-        raise ValueError(f"--record needs a path ending in .rrd (a rerun recording); got {str(path)!r}")
-    folder = path.parent
-    if not folder.is_dir():
-        raise ValueError(f"--record {str(path)!r}: the folder {str(folder)!r} does not exist")
-    if path.is_dir():
-        raise ValueError(f"--record {str(path)!r} is a folder; give a file name ending in .rrd")
-    try:  # a real write, since permission bits say nothing for root or on read-only file systems
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-        if path.exists():
-            with open(path, "ab"):
-                pass
-    except OSError as err:
-        raise ValueError(f"--record {str(path)!r} cannot be written: {err.strerror or err}") from None
-    return path
 
 
 # ---------------------------------------------------------------------------------------------------------------

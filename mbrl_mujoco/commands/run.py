@@ -15,6 +15,7 @@ from mbrl_mujoco.events import BaseObserver, EpisodeEvent, Observer
 from mbrl_mujoco.models import MODEL_NAMES
 from mbrl_mujoco.sim import BACKENDS
 from mbrl_mujoco.tasks import TASK_NAMES
+from mbrl_mujoco.viz.record_options import add_record_arguments, record_observer
 
 HELP = "Run one cell (task × model × seeds) of the benchmark and store every episode."
 
@@ -121,11 +122,11 @@ def _progress_observer(args: argparse.Namespace, config: RunConfig, context: dic
 
 
 ObserverFactory = Callable[[argparse.Namespace, RunConfig, dict], "Observer | None"]
-OBSERVER_FACTORIES: list[ObserverFactory] = [_store_observer, _progress_observer]
+OBSERVER_FACTORIES: list[ObserverFactory] = [_store_observer, _progress_observer, record_observer]
 """What the run reports to, each built from the arguments (None: not wanted). A new observer (e.g. a rerun recorder
 for `--record PATH.rrd`) is one ARGUMENT_HOOKS entry adding its flag plus one factory here. `context` holds what
 main() opened before the run (the store, under "store")."""
-ARGUMENT_HOOKS: list[Callable[[argparse.ArgumentParser], None]] = []
+ARGUMENT_HOOKS: list[Callable[[argparse.ArgumentParser], None]] = [add_record_arguments]
 
 
 def main(args: argparse.Namespace) -> int:

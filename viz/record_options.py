@@ -1,0 +1,134 @@
+"""The `--record` options of `mbrl-mujoco run`, validated before any work; rerun itself is imported only when a
+recording is asked for, so the command line starts without it.
+
+    --record PATH.rrd          write a rerun recording of the run (open it with `rerun PATH.rrd`)
+    --record-episodes WHICH    'last' (default), 'all', or 0-based episode numbers such as 0,5,9
+    --record-seed SEED         which of the run's seeds to record (default: the first)
+
+The number of runner-up plans drawn is the planner's own `planner.n_runners_up` (`--set planner.n_runners_up=5`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mbrl_mujoco.config import RunConfig
+    from mbrl_mujoco.viz.recording import RerunRecorder
+
+
+
+@dataclass(frozen=True)
+class EpisodeSelection:
+    """Which episodes to record: `mode` 'last', 'all', or 'list' (then `episodes`, 0-based)."""
+
+    mode: str = "last"
+    episodes: frozenset[int] = frozenset()
+
+    @classmethod
+    def parse(cls, text: str | EpisodeSelection) -> EpisodeSelection:
+        """'last', 'all', or comma-separated 0-based episode numbers such as '0,5,9'."""
+        if isinstance(text, EpisodeSelection):
+            return text
+        text = str(text).strip().lower()
+        if text in ("last", "all"):
+            return cls(text)
+        try:
+            episodes = frozenset(int(part) for part in text.split(","))
+        except ValueError:
+            raise ValueError(
+                f"--record-episodes must be 'last', 'all' or comma-separated episode numbers like '0,5,9'; got {text!r}"
+            ) from None
+        if min(episodes) < 0:
+            raise ValueError(f"--record-episodes numbers are 0-based and must not be negative; got {text!r}")
+        return cls("list", episodes)
+
+    def __str__(self) -> str:
+        return ",".join(map(str, sorted(self.episodes))) if self.mode == "list" else self.mode
+
+
+def check_record_path(path: str | os.PathLike) -> Path:
+    """`path` as a Path if a recording can be written there; else ValueError saying why (before any work)."""
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise ValueError(f"--record needs a path ending in .rrd (a rerun recording); got {str(path)!r}")
+    folder = path.parent
+    if not folder.is_dir():
+        raise ValueError(f"--record {str(path)!r}: the folder {str(folder)!r} does not exist")
+    if path.is_dir():
+        raise ValueError(f"--record {str(path)!r} is a folder; give a file name ending in .rrd")
+    try:  # a real write, since permission bits say nothing for root or on read-only file systems
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+        if path.exists():
+            with open(path, "ab"):
+                pass
+    except OSError as err:
+        raise ValueError(f"--record {str(path)!r} cannot be written: {err.strerror or err}") from None
+    return path
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Command-line glue (ARGUMENT_HOOKS and OBSERVER_FACTORIES of mbrl_mujoco.commands.run)
+
+
+def _argument_type(check):
+    """An argparse `type` that shows `check`'s ValueError message (argparse would hide it)."""
+
+    def convert(text: str):
+        try:
+            return check(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+
+    convert.__name__ = check.__name__
+    return convert
+
+
+def add_record_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --record, --record-episodes and --record-seed to the `run` parser."""
+    group = parser.add_argument_group("recording (rerun)")
+    group.add_argument(
+        "--record", type=_argument_type(check_record_path), metavar="PATH.rrd",
+        help="write a rerun recording of planned versus executed trajectories; open it with `rerun PATH.rrd`",
+    )
+    group.add_argument(
+        "--record-episodes", type=_argument_type(EpisodeSelection.parse), metavar="WHICH",
+        help="episodes to record: last (default), all, or 0-based numbers such as 0,5,9",
+    )
+    group.add_argument("--record-seed", type=int, metavar="SEED", help="which of the run's seeds to record (default: the first)")
+
+
+def record_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> RerunRecorder | None:
+    """The recorder that the arguments ask for, or None; a choice the run cannot satisfy exits with a usage error."""
+    parser: argparse.ArgumentParser = args.run_parser
+    if args.record is None:
+        for flag, value in (("--record-episodes", args.record_episodes), ("--record-seed", args.record_seed)):
+            if value is not None:
+                parser.error(f"{flag} needs --record PATH.rrd")
+        return None
+    seed = config.seeds[0] if args.record_seed is None else args.record_seed
+    if seed not in config.seeds:
+        parser.error(f"--record-seed {seed} is not one of the run's seeds {list(config.seeds)}")
+    selection = args.record_episodes or EpisodeSelection()
+    missing = sorted(e for e in selection.episodes if e >= config.episodes)
+    if missing:
+        parser.error(
+            f"--record-episodes {selection}: the run has {config.episodes} episodes (0–{config.episodes - 1}), "
+            f"so there is no episode {', '.join(map(str, missing))}"
+        )
+    from mbrl_mujoco.tasks import get_task
+    from mbrl_mujoco.viz.recording import RerunRecorder
+
+    return RerunRecorder(
+        args.record,
+        get_task(config.env, **config.task_options),
+        episodes=selection,
+        seed=seed,
+        runners_up=config.planner.n_runners_up,
+    )
