@@ -1,0 +1,92 @@
+"""`mbrl-mujoco crosscheck`: the tasks on MuJoCo and on PyBullet, from the same states under the same actions."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from mbrl_mujoco.crosscheck import CrosscheckConfig, compare_engines
+from mbrl_mujoco.tasks import TASK_NAMES, get_task
+
+HELP = (
+    "Compare MuJoCo and PyBullet on each task: one-step and 20-step observation disagreement (median, 95th "
+    "percentile per dimension) and random-policy returns. Needs PyBullet (pip install \"mbrl-mujoco[pybullet]\")."
+)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = CrosscheckConfig()
+    parser.add_argument(
+        "--env", default="all", choices=("all", *TASK_NAMES), metavar="ENV",
+        help=f"task, or all (default): {', '.join(TASK_NAMES)}",
+    )
+    parser.add_argument(
+        "--episodes", type=_positive_int, default=defaults.episodes,
+        help=f"random-policy episodes per engine (default {defaults.episodes})",
+    )
+    parser.add_argument(
+        "--states", type=_positive_int, default=defaults.n_states,
+        help=f"trajectories whose states are compared (default {defaults.n_states})",
+    )
+    parser.add_argument("--seed", type=int, default=defaults.seed, help=f"seed of every draw (default {defaults.seed})")
+    parser.add_argument("--format", choices=("table", "json"), default="table", help="markdown tables (default) or JSON")
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    widths = [max(len(line[i]) for line in [header, *rows]) for i in range(len(header))]
+    lines = ["| " + " | ".join(c.ljust(w) for c, w in zip(line, widths)) + " |" for line in [header, *rows]]
+    lines.insert(1, "| " + " | ".join("-" * w for w in widths) + " |")
+    return lines
+
+
+def format_tables(results: list[dict]) -> str:
+    """Per task a table of disagreement per dimension, then one table of random-policy returns."""
+    out = []
+    for result in results:
+        steps = result["steps"]
+        out.append(
+            f"## {result['task']}: |{result['backend']} − mujoco| per observation dimension "
+            f"({result['n_one_step']} one-step, {result['n_multi_step']} {steps}-step comparisons)"
+        )
+        out.append("")
+        rows = [
+            [name, *(f"{result[kind][name][stat]:.3g}" for kind in ("one_step", "multi_step") for stat in ("median", "p95"))]
+            for name in result["one_step"]
+        ]
+        out += _table(["dimension", "1-step median", "1-step p95", f"{steps}-step median", f"{steps}-step p95"], rows)
+        out.append("")
+    out.append("## random-policy returns (the paper's reward over one episode of the task's horizon)")
+    out.append("")
+    rows = []
+    for result in results:
+        for engine, stats in result["returns"].items():
+            rows.append(
+                [result["task"], engine, str(len(stats["values"])), f"{stats['median']:.4g}", f"{stats['mean']:.4g}", f"{stats['std']:.3g}"]
+            )
+    out += _table(["task", "engine", "episodes", "median", "mean", "std"], rows)
+    return "\n".join(out)
+
+
+def main(args: argparse.Namespace) -> int:
+    config = CrosscheckConfig(n_states=args.states, episodes=args.episodes, seed=args.seed)
+    names = TASK_NAMES if args.env == "all" else (args.env,)
+    results = []
+    try:
+        for name in names:
+            results.append(compare_engines(get_task(name), config))
+    except ImportError as err:  # PyBullet missing: the message says how to install it
+        print(f"mbrl-mujoco crosscheck: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps(results, indent=2, ensure_ascii=False) if args.format == "json" else format_tables(results))
+    return 0
