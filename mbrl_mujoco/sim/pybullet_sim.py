@@ -47,9 +47,11 @@ MuJoCo's reading comes from the start of that same last physics step. After a re
 
 One PyBullet client (`pybullet.DIRECT`, headless) per copy, so copies never touch one another and a copy steps the
 same alone or beside others. A copy's state row is `[time | qpos (nq) | qvel (nv) | sensordata (nsensordata)]` in
-MuJoCo's conventions (`StateLayout`); `state_row` builds one from (qpos, qvel). PyBullet keeps nothing else between
-steps that this backend relies on (its solver is not warm-started across `resetJointState`), so a state row
-restores a copy exactly. `rollout` is a Python loop over the B sequences on one scratch client: PyBullet has no
+MuJoCo's conventions (`StateLayout`); `state_row` builds one from (qpos, qvel). Without contacts a state row
+restores a copy exactly. With contacts (hopper, cheetah) it does not quite: PyBullet keeps each contact's
+persistent manifold (points found in earlier steps and their impulses, which warm-start the solver) inside the
+engine, out of reach of its API, so a restored copy continues its trajectory to about 1e-10, not bit for bit, and
+a rollout can depend on the scratch client's previous contacts at that level. `rollout` is a Python loop over the B sequences on one scratch client: PyBullet has no
 batched stepping, and this is a cross-check backend, not a planner's inner loop.
 """
 
@@ -380,6 +382,14 @@ class _World:
                 pb.resetJointState(body, j, float(qpos[a] - qpos0[a]), float(qvel[d]), physicsClientId=cid)
         self.qpos[:], self.qvel[:], self.sensordata[:], self.time = qpos, qvel, sensordata, float(time)
 
+    def engine_qpos(self) -> np.ndarray:
+        """PyBullet's own joint positions `(nq)`, read from the engine, in MuJoCo's qpos order."""
+        out = np.zeros(len(self.qpos))
+        for body, indices, dofs in self.groups:
+            states = self.pb.getJointStates(body, indices, physicsClientId=self.client)
+            out[self.phys.dof_qpos[dofs]] = [s[0] for s in states]
+        return out
+
     def _read(self) -> None:
         pb, cid, qpos0, dof_qpos = self.pb, self.client, self.phys.qpos0, self.phys.dof_qpos
         for body, indices, dofs in self.groups:
@@ -493,6 +503,11 @@ class PybulletSim(BatchedSim):
         for row, world in zip(states, self._worlds):
             self._write_row(world, row)
         return self.observation()
+
+    def engine_qpos(self) -> np.ndarray:
+        """Joint positions `(S × nq)` as PyBullet itself reports them: MuJoCo's qpos minus `qpos0`, because
+        PyBullet ignores MJCF's `ref` (the hopper's rootz reads 0 standing where MuJoCo's reads 1.25)."""
+        return np.stack([w.engine_qpos() for w in self._worlds])
 
     def state_row(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray | None = None, time: float = 0.0) -> np.ndarray:
         """A state row `(nstate)` from MuJoCo-convention `qpos (nq)`, `qvel (nv)` (and `sensordata`, default 0)."""
