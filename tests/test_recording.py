@@ -128,6 +128,10 @@ def test_entities_and_step_counts(run, task):
     assert "Capsules3D:lengths" in static["/world/bodies/pole/pole"]
     assert "Boxes3D:half_sizes" in static["/world/bodies/world/floor"]
     assert RrdReader(path).blueprints(), "the recording carries its blueprint"
+    # Static data shadows temporal data of the same component in the viewer: static rows may only carry styles.
+    for entity in static.keys() & temporal.keys():
+        shadowed = static[entity].keys() & {c for row in temporal[entity] for c in row if ":" in c}
+        assert not shadowed, f"{entity}: static {shadowed} would hide the per-step values"
 
 
 def test_executed_and_planned_values_equal_the_loops(run, task):

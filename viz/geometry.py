@@ -45,9 +45,19 @@ _THIN = 1e-3
 
 
 def geom_rgba(model: mujoco.MjModel, geom: int) -> np.ndarray:
-    """The geom's colour as MuJoCo draws it: its material's rgba where it has a material, else its own, `(4,)`."""
+    """The geom's colour, `(4,)` in [0, 1]: its material's rgba where it has a material, else its own; a textured
+    material is tinted by its texture's mean colour (rerun primitives carry no textures)."""
     material = model.geom_matid[geom]
-    return model.mat_rgba[material] if material >= 0 else model.geom_rgba[geom]
+    if material < 0:
+        return model.geom_rgba[geom].copy()
+    rgba = model.mat_rgba[material].copy()
+    textures = [t for t in np.atleast_1d(model.mat_texid[material]) if t >= 0]
+    if textures:
+        t = textures[0]
+        n = model.tex_width[t] * model.tex_height[t] * model.tex_nchannel[t]
+        pixels = model.tex_data[model.tex_adr[t] : model.tex_adr[t] + n].reshape(-1, model.tex_nchannel[t])
+        rgba[:3] *= pixels[:, :3].mean(axis=0) / 255.0
+    return rgba
 
 
 def _plane_half_size(model: mujoco.MjModel, geom: int) -> tuple[float, float]:

@@ -49,8 +49,8 @@ APPLICATION_ID = "mbrl_mujoco"
 BAND_SIGMAS = 2.0
 """Half-width of the epistemic band, in standard deviations of the model's epistemic variance."""
 
-_EXECUTED, _PLANNED, _BAND = (40, 40, 40), (230, 120, 20), (240, 190, 140)
-_RUNNER, _TRAIL = (130, 130, 150), (90, 170, 90)
+_EXECUTED, _PLANNED, _BAND = (90, 170, 255), (255, 140, 30), (255, 200, 150)
+_RUNNER, _TRAIL = (150, 150, 160), (110, 200, 110)
 _LINE = rr.components.Radius.ui_points(1.5)
 _THIN_LINE = rr.components.Radius.ui_points(0.75)
 
@@ -314,13 +314,14 @@ class RerunRecorder(BaseObserver):
     def _log_static(self, config: dict[str, Any], seed: int) -> None:
         rec = self._rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        # Styles only: a static `strips` component would hide the per-step strips (static data wins in the viewer).
         for path, archetypes in geom_archetypes(self.kinematics.model):
             for archetype in archetypes:
                 rec.log(path, archetype, static=True)
-        rec.log("world/plan", rr.LineStrips3D([], colors=[_PLANNED], radii=[_LINE]), static=True)
-        rec.log("world/runners_up", rr.LineStrips3D([], colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
-        rec.log("world/executed", rr.LineStrips3D([], colors=[_EXECUTED], radii=[_LINE]), static=True)
-        rec.log("world/trail", rr.LineStrips3D([], colors=[_TRAIL], radii=[_THIN_LINE]), static=True)
+        rec.log("world/plan", rr.LineStrips3D.from_fields(colors=[_PLANNED], radii=[_LINE]), static=True)
+        rec.log("world/runners_up", rr.LineStrips3D.from_fields(colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
+        rec.log("world/executed", rr.LineStrips3D.from_fields(colors=[_EXECUTED], radii=[_LINE]), static=True)
+        rec.log("world/trail", rr.LineStrips3D.from_fields(colors=[_TRAIL], radii=[_THIN_LINE]), static=True)
         for name in self.task.obs_names:
             rec.log(f"obs/{name}/executed", rr.SeriesLines(colors=[_EXECUTED], names=["executed"]), static=True)
             rec.log(f"obs/{name}/planned", rr.SeriesLines(colors=[_PLANNED], names=["planned, 1 step ahead"]), static=True)
@@ -329,10 +330,10 @@ class RerunRecorder(BaseObserver):
                 rr.SeriesLines(colors=[_BAND, _BAND], names=[f"−{BAND_SIGMAS:g}σ", f"+{BAND_SIGMAS:g}σ"], widths=[0.5, 0.5]),
                 static=True,
             )
-            rec.log(f"plan/{name}/chosen", rr.LineStrips2D([], colors=[_PLANNED], radii=[_LINE]), static=True)
-            rec.log(f"plan/{name}/executed", rr.LineStrips2D([], colors=[_EXECUTED], radii=[_LINE]), static=True)
-            rec.log(f"plan/{name}/band", rr.LineStrips2D([], colors=[_BAND], radii=[_THIN_LINE]), static=True)
-            rec.log(f"plan/{name}/runners_up", rr.LineStrips2D([], colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
+            rec.log(f"plan/{name}/chosen", rr.LineStrips2D.from_fields(colors=[_PLANNED], radii=[_LINE]), static=True)
+            rec.log(f"plan/{name}/executed", rr.LineStrips2D.from_fields(colors=[_EXECUTED], radii=[_LINE]), static=True)
+            rec.log(f"plan/{name}/band", rr.LineStrips2D.from_fields(colors=[_BAND], radii=[_THIN_LINE]), static=True)
+            rec.log(f"plan/{name}/runners_up", rr.LineStrips2D.from_fields(colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
         rec.log("reward", rr.SeriesLines(colors=[_EXECUTED], names=["reward r(s, a)"]), static=True)
         rec.log("explored", rr.SeriesLines(colors=[_RUNNER], names=["explored"]), static=True)
         rec.log("planned_return/chosen", rr.SeriesLines(colors=[_PLANNED], names=["chosen"]), static=True)
@@ -351,12 +352,12 @@ class RerunRecorder(BaseObserver):
             f"# {self.task.name}, seed {seed}\n\n"
             f"Model: `{model_name or 'unknown'}`. Episodes recorded: `{self.selection}`.\n\n"
             f"- **3D**: the robot after each step's action; orange: the task point (`{point}`) along the chosen plan's "
-            "predicted states; dark: the same point along what was then executed; grey: runner-up plans; "
+            "predicted states; blue: the same point along what was then executed; grey: runner-up plans; "
             "green: the episode's whole path.\n"
             "- **executed vs planned**: each observation dimension over time, with the previous step's one-step-ahead "
             f"prediction and its ±{BAND_SIGMAS:g}σ epistemic band where the model has one.\n"
             "- **plan over the horizon**: at the current step, the chosen plan's predictions (orange) against what "
-            "actually followed (dark) for H steps; x is the lead time, stretched to the dimension's range.\n"
+            "actually followed (blue) for H steps; x is the lead time, stretched to the dimension's range.\n"
         )
 
     def blueprint(self) -> rrb.Blueprint:
@@ -382,6 +383,7 @@ class RerunRecorder(BaseObserver):
                 ),
                 column_shares=[2, 3],
             ),
-            rrb.TimePanel(timeline="global_step"),
-            collapse_panels=False,
+            rrb.BlueprintPanel(state="collapsed"),
+            rrb.SelectionPanel(state="collapsed"),
+            rrb.TimePanel(state="expanded", timeline="global_step"),
         )
