@@ -1,0 +1,406 @@
+"""Exact Gaussian-process dynamics model: one Matérn-5/2 ARD GP per output dimension, batched over seeds.
+
+Plain torch rather than gpytorch, because the model is a handful of batched linear-algebra calls and planning needs
+two things gpytorch's exact-prediction path does not give directly: the posterior mean as one cross-kernel and one
+matrix product against a cached α = K⁻¹y (no solve, no prediction-strategy caching to invalidate), and an exact
+Cholesky at N = 2000 (gpytorch switches to conjugate gradients above `max_cholesky_size` = 800 by default). The
+S seeds × out_dim outputs form one flat batch of G independent GPs (the "batch-independent" form; a joint multitask
+covariance would be a dense (N·out)² matrix, 34,000² at 2000 × 17).
+
+Kernel, in normalised coordinates x̃ = x / ℓ (per GP ℓ ∈ ℝ^in) and r = √5 ‖x̃ − z̃‖:
+
+    k(x, z) = σ_f² (1 + r + r²/3) exp(−r)
+
+Two settings (`config.gp_mode`):
+
+- "faithful" (the paper's authors' code, never fitted): ℓ drawn once at construction, uniform in (0, 1], one draw per
+  seed (from that seed's generator), per output and per input dimension, kept across episodes; σ_f² = 1; noise
+  variance 1e-3; zero prior mean. Data normalisation: inputs divided by one scalar, their largest |value| in the
+  seed's buffer, and targets likewise by theirs (so both lie in [−1, 1], the scale the (0, 1) lengthscales refer to);
+  no shift, so the zero prior mean is zero in the data's units. With `config.standardize` the scalar is replaced by
+  per-dimension standardisation.
+- "fitted": type-II maximum likelihood per output dimension of ℓ, σ_f² and the noise variance (all through logs;
+  noise ≥ 1e-6), inputs and targets standardised per dimension. Each fit runs `config.gp_fit_iters` Adam steps
+  (lr 0.05) with analytic gradients, warm-started from the previous fit's hyperparameters, on a random subset of
+  at most `fit_points` training points per seed (an exact marginal-likelihood step over all 2000 points of
+  half_cheetah takes seconds per seed even analytically; the posterior then uses every point).
+
+Precision: kernel matrices, their Cholesky factors and α are float64 whatever the model's dtype (with noise 1e-3
+the kernel matrix's condition number reaches ~10⁶, too close to float32's 1e-7 resolution). At prediction the
+squared distances are float64 too (a float32 matmul-form distance loses whole units of r² when a lengthscale is
+~1e-3); the Matérn terms and the product with α run in the model's dtype; variances go through the float64 factor.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Iterator, Sequence
+
+import numpy as np
+import torch
+
+from mbrl_mujoco.config import ModelConfig
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction, check_finite
+from mbrl_mujoco.models.standardize import Standardizer
+
+GP_MODES = ("faithful", "fitted")
+FAITHFUL_NOISE = 1e-3
+"""Noise variance of the faithful GP, in normalised target units."""
+NOISE_FLOOR = 1e-6
+"""Smallest noise variance the fitted GP may learn (normalised units): keeps K + σ_n²I factorable."""
+JITTERS = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+"""Diagonal jitter (× σ_f²) tried in turn on a GP whose kernel matrix fails to factor; beyond the last: diverged."""
+LEARNING_RATE = 0.05
+"""Adam step on the log hyperparameters of the fitted GP."""
+FIT_POINTS = 500
+"""Default size of the per-seed random subset on which the fitted GP's marginal likelihood is optimised."""
+
+# Elements of the largest (B × N) or (N × N) intermediate per block of GPs. On a CPU one GP at a time keeps a
+# 500 × 2000 cross-kernel (4 MB in float32) in cache through its six elementwise passes, which is what makes the
+# posterior mean fast; a GPU wants the whole batch in one call.
+_BLOCK_ELEMENTS = {"cpu": 2**19, "cuda": 2**28}
+_FIT_BLOCK_ELEMENTS = 2**23
+"""Kernel-matrix elements per block while factorising (64 MiB in float64), bounding the fit's peak memory."""
+
+
+class GaussianProcess(DynamicsModel):
+    """S × out_dim independent exact GPs (Matérn-5/2, ARD), one per seed and output dimension.
+
+    `predict` returns the posterior mean, `epistemic` = the posterior variance of the latent function, and
+    `aleatoric` = the likelihood's noise variance (fixed 1e-3 or learnt), both in the targets' units; with
+    `variance=False` only the mean is computed (epistemic and aleatoric are None).
+
+    After `fit`, the model keeps only what prediction needs: the scaled training inputs, α = K⁻¹y, and the
+    float64 Cholesky factor L of K for the variance. `jitter` `(S × out_dim)` records the diagonal jitter the last
+    factorisation needed (0 where none).
+    """
+
+    def __init__(
+        self,
+        *,
+        in_dim: int,
+        out_dim: int,
+        config: ModelConfig,
+        generators: Sequence[torch.Generator],
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+        fit_points: int = FIT_POINTS,
+    ):
+        super().__init__(in_dim=in_dim, out_dim=out_dim, config=config, generators=generators, device=device, dtype=dtype)
+        if config.gp_mode not in GP_MODES:
+            raise ValueError(f"unknown gp_mode {config.gp_mode!r}; valid modes: {', '.join(GP_MODES)}")
+        if config.gp_mode == "fitted" and config.gp_fit_iters < 0:
+            raise ValueError(f"gp_fit_iters must be non-negative, got {config.gp_fit_iters}")
+        if fit_points < 1:
+            raise ValueError(f"fit_points must be at least 1, got {fit_points}")
+        if self.n_seeds < 1:
+            raise ValueError("generators must hold one torch.Generator per seed (at least one)")
+        self.fitted_mode = config.gp_mode == "fitted"
+        self.fit_points = fit_points
+        shape = (self.n_seeds, out_dim)
+        f64 = dict(device=self.device, dtype=torch.float64)
+        if self.fitted_mode:
+            # Standardised inputs: a typical pair of points is √(2·in_dim) apart, so ℓ = √in_dim starts every
+            # dimension relevant without making all points look alike.
+            self.log_lengthscale = torch.full((*shape, in_dim), 0.5 * math.log(in_dim), **f64)
+            self.log_signal = torch.zeros(shape, **f64)
+            self.log_noise = torch.full(shape, math.log(1e-2), **f64)
+        else:
+            # 1 − U[0, 1) lies in (0, 1]: a lengthscale of exactly 0 is impossible.
+            draws = [1 - torch.rand(shape[1:] + (in_dim,), generator=g, device=g.device, dtype=torch.float64)
+                     for g in self.generators]
+            self.log_lengthscale = torch.stack(draws).to(self.device).log()
+            self.log_signal = torch.zeros(shape, **f64)
+            self.log_noise = torch.full(shape, math.log(FAITHFUL_NOISE), **f64)
+        self.jitter = torch.zeros(shape, **f64)
+        self._posterior: dict[str, torch.Tensor] | None = None
+
+    # ------------------------------------------------------------------------------------------------ hyperparameters
+
+    @property
+    def lengthscale(self) -> torch.Tensor:
+        """ARD lengthscales `(S × out × in)` in normalised input units."""
+        return self.log_lengthscale.exp()
+
+    @property
+    def signal_variance(self) -> torch.Tensor:
+        """σ_f² `(S × out)` in normalised target units."""
+        return self.log_signal.exp()
+
+    @property
+    def noise_variance(self) -> torch.Tensor:
+        """Likelihood noise variance `(S × out)` in normalised target units (see `predict` for the data's units)."""
+        noise = self.log_noise.exp()
+        return noise + NOISE_FLOOR if self.fitted_mode else noise
+
+    # ------------------------------------------------------------------------------------------------------------ fit
+
+    def fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> FitReport:
+        """Condition every seed's GPs on its buffer `inputs (S × N × in)`, `targets (S × N × out)`; the fitted mode
+        first takes `config.gp_fit_iters` marginal-likelihood steps from the previous fit's hyperparameters.
+
+        FitReport: `epochs` = optimiser steps taken, `train_loss` = negative log marginal likelihood per training
+        point (normalised units, mean over output dimensions), `val_loss` = NaN (a GP uses the whole buffer).
+        Raises ValueError on bad shapes, an empty buffer or non-finite data, ModelDiverged if a kernel matrix cannot
+        be factored even with jitter or the hyperparameters become non-finite.
+        """
+        x, y = self._check_training_data(inputs, targets)
+        self._posterior = None  # free the previous factor before building the new one
+        if self.fitted_mode or self.config.standardize:
+            x_scaler, y_scaler = Standardizer.fit(x), Standardizer.fit(y)
+        else:
+            x_scaler, y_scaler = _global_scalar(x), _global_scalar(y)
+        xn, yn = x_scaler.encode(x), y_scaler.encode(y)
+        # Distances are translation invariant; centring keeps ‖x̃‖² small so that the matmul form of the squared
+        # distance loses little to cancellation in float32.
+        centre = xn.mean(dim=1, keepdim=True)
+        xn = xn - centre
+
+        steps = 0
+        if self.fitted_mode and self.config.gp_fit_iters > 0:
+            steps = self._optimise(xn, yn)
+
+        n_seeds, n, out = self.n_seeds, x.shape[1], self.out_dim
+        weight = math.sqrt(5.0) / self.lengthscale  # (S × out × in): x̃ = x · √5 / ℓ, so r = ‖x̃ − z̃‖
+        z = (xn[:, None] * weight[:, :, None]).flatten(0, 1)  # (G × N × in)
+        signal, noise = self.signal_variance.flatten(), self.noise_variance.flatten()
+        chol, jitter = _factorise(z, signal, noise)
+        self.jitter = jitter.view(n_seeds, out)
+        if (jitter > 0).any():
+            bad = [(int(s), int(o)) for s, o in (self.jitter > 0).nonzero()]
+            warnings.warn(f"GP kernel matrices needed diagonal jitter (seed, output): {bad}; see model.jitter")
+        y_flat = yn.transpose(1, 2).reshape(n_seeds * out, n, 1)  # (G × N × 1)
+        alpha = torch.cholesky_solve(y_flat, chol)
+        nll = _nll_per_point(y_flat, alpha, chol).view(n_seeds, out)
+
+        # α in the data's units with σ_f² folded in: mean = y_shift + Σ_n c(x, z_n) α'_n, c the unit-variance kernel.
+        alpha_out = alpha.squeeze(-1) * (signal * y_scaler.std.squeeze(1).flatten())[:, None]
+        self._posterior = {
+            "z_aug": _augment_train(z),                                                     # (G × in+2 × N)
+            "alpha": alpha_out.to(self.dtype).unsqueeze(-1),                               # (G × N × 1)
+            "chol": chol,                                                                   # (G × N × N) float64
+            "query_shift": (x_scaler.mean + x_scaler.std * centre)[:, None],  # (S × 1 × 1 × in)
+            "query_weight": (weight / x_scaler.std)[:, :, None],              # (S × out × 1 × in)
+            "y_shift": y_scaler.mean.to(self.dtype),                                        # (S × 1 × out)
+            "y_var_scale": y_scaler.std.square().squeeze(1),                                # (S × out) float64
+            "signal": signal.view(n_seeds, out),
+            "noise": noise.view(n_seeds, out),
+        }
+        return FitReport(
+            epochs=np.full(n_seeds, steps),
+            train_loss=nll.mean(dim=1).cpu().numpy(),
+            val_loss=np.full(n_seeds, np.nan),
+        )
+
+    def _check_training_data(self, inputs: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Shapes, emptiness and finiteness checked; both returned as float64 on the model's device."""
+        s = self.n_seeds
+        if inputs.dim() != 3 or inputs.shape[0] != s or inputs.shape[2] != self.in_dim:
+            raise ValueError(f"inputs must have shape (S={s} × N × in_dim={self.in_dim}), got {tuple(inputs.shape)}")
+        if targets.dim() != 3 or targets.shape[0] != s or targets.shape[2] != self.out_dim:
+            raise ValueError(
+                f"targets must have shape (S={s} × N × out_dim={self.out_dim}), got {tuple(targets.shape)}"
+            )
+        if inputs.shape[1] != targets.shape[1]:
+            raise ValueError(f"inputs and targets must have the same N, got {inputs.shape[1]} and {targets.shape[1]}")
+        if inputs.shape[1] == 0:
+            raise ValueError("cannot fit a GP on an empty buffer (N = 0); collect at least one transition first")
+        check_finite("inputs", inputs)
+        check_finite("targets", targets)
+        as64 = dict(device=self.device, dtype=torch.float64)
+        return inputs.to(**as64), targets.to(**as64)
+
+    def _optimise(self, xn: torch.Tensor, yn: torch.Tensor) -> int:
+        """`config.gp_fit_iters` Adam steps on every GP's negative log marginal likelihood (per point) over a
+        random subset of at most `fit_points` rows per seed; updates the log hyperparameters in place. Adam acts
+        elementwise and each GP's gradient is its own, so a seed's result does not depend on the other seeds."""
+        n = xn.shape[1]
+        m = min(n, self.fit_points)
+        if m < n:
+            rows = torch.stack([torch.randperm(n, generator=g, device=g.device)[:m] for g in self.generators])
+            rows = rows.to(self.device)
+            xn = xn.gather(1, rows[..., None].expand(-1, -1, xn.shape[2]))
+            yn = yn.gather(1, rows[..., None].expand(-1, -1, yn.shape[2]))
+        x_g = xn[:, None].expand(-1, self.out_dim, -1, -1).flatten(0, 1)  # (G × M × in)
+        y_g = yn.transpose(1, 2).reshape(-1, m, 1)                       # (G × M × 1)
+        params = [p.clone().flatten(0, 1) for p in (self.log_lengthscale, self.log_signal, self.log_noise)]
+        optimiser = torch.optim.Adam(params, lr=LEARNING_RATE)
+        for _ in range(self.config.gp_fit_iters):
+            _, grads = _nll_and_grad(x_g, y_g, *params)
+            for p, g in zip(params, grads):
+                p.grad = g
+            optimiser.step()
+            if not all(bool(torch.isfinite(p).all()) for p in params):
+                raise ModelDiverged("GP hyperparameters became non-finite during marginal-likelihood optimisation")
+        shape = (self.n_seeds, self.out_dim)
+        self.log_lengthscale = params[0].detach().view(*shape, self.in_dim)
+        self.log_signal = params[1].detach().view(shape)
+        self.log_noise = params[2].detach().view(shape)
+        return self.config.gp_fit_iters
+
+    # -------------------------------------------------------------------------------------------------------- predict
+
+    def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
+        """Posterior at `inputs (S × B × in)`: mean `(S × B × out)` in the targets' units; with `variance`, the
+        latent posterior variance (epistemic) and the noise variance (aleatoric), else both None.
+
+        The mean costs one cross-kernel and one matrix product per GP (α is cached); the variance adds one
+        triangular solve against the cached float64 Cholesky factor.
+        """
+        if self._posterior is None:
+            raise RuntimeError("GaussianProcess.predict called before fit(); fit it on a buffer first")
+        s = self.n_seeds
+        if inputs.dim() != 3 or inputs.shape[0] != s or inputs.shape[2] != self.in_dim:
+            raise ValueError(f"inputs must have shape (S={s} × B × in_dim={self.in_dim}), got {tuple(inputs.shape)}")
+        check_finite("predict inputs", inputs)
+        post = self._posterior
+        b, out = inputs.shape[1], self.out_dim
+        x = inputs.to(device=self.device, dtype=torch.float64)
+        x_scaled = (x[:, None] - post["query_shift"]) * post["query_weight"]  # (S × out × B × in)
+        x_aug = _augment_query(x_scaled.flatten(0, 1))                        # (G × B × in+2)
+        n = post["alpha"].shape[1]
+
+        mean = torch.empty(s * out, b, device=self.device, dtype=self.dtype)
+        var = torch.empty(s * out, b, device=self.device, dtype=torch.float64) if variance else None
+        signal = post["signal"].flatten()
+        for block in _blocks(s * out, b * n, _BLOCK_ELEMENTS.get(self.device.type, _BLOCK_ELEMENTS["cuda"])):
+            # Squared distances in float64: with lengthscales down to ~1e-3, ‖x̃‖² reaches 1e6 and float32's
+            # cancellation in ‖x‖² + ‖z‖² − 2x·z would cost whole units of r² between near neighbours.
+            r2 = torch.bmm(x_aug[block], post["z_aug"][block])
+            corr = _matern52(r2.to(self.dtype))  # (g × B × N), unit signal variance
+            torch.bmm(corr, post["alpha"][block], out=mean[block].unsqueeze(-1))
+            if var is not None:
+                sf = signal[block, None]
+                v = torch.linalg.solve_triangular(post["chol"][block], corr.transpose(1, 2).double(), upper=False)
+                var[block] = (sf - sf.square() * v.square().sum(dim=1)).clamp_min_(0.0)
+        mean = mean.view(s, out, b).transpose(1, 2) + post["y_shift"]
+        if var is None:
+            return Prediction(mean=mean, epistemic=None, aleatoric=None)
+        scale = post["y_var_scale"]
+        epistemic = (var.view(s, out, b) * scale[:, :, None]).transpose(1, 2).to(self.dtype)
+        aleatoric = (post["noise"] * scale).to(self.dtype)[:, None, :].expand(s, b, out)
+        return Prediction(mean=mean, epistemic=epistemic, aleatoric=aleatoric)
+
+
+# ---------------------------------------------------------------------------------------------------------- helpers
+
+
+def _global_scalar(data: torch.Tensor) -> Standardizer:
+    """The faithful normalisation: `data (S × N × d)` divided by one scalar per seed, its largest |value|
+    (1 where the data are all zero), with no shift."""
+    scale = data.abs().amax(dim=(1, 2), keepdim=True)
+    scale = torch.where(scale > 0, scale, torch.ones_like(scale)).expand(-1, 1, data.shape[2])
+    return Standardizer(mean=torch.zeros_like(scale), std=scale)
+
+
+def _augment_query(x: torch.Tensor) -> torch.Tensor:
+    """`[x, ‖x‖², 1]` `(G × B × d+2)`: times `_augment_train(z)` gives ‖x − z‖² in one batched product."""
+    return torch.cat([x, x.square().sum(-1, keepdim=True), torch.ones_like(x[..., :1])], dim=-1)
+
+
+def _augment_train(z: torch.Tensor) -> torch.Tensor:
+    """`[−2z, 1, ‖z‖²]ᵀ` `(G × d+2 × N)`, the partner of `_augment_query`."""
+    return torch.cat([-2 * z, torch.ones_like(z[..., :1]), z.square().sum(-1, keepdim=True)], dim=-1).transpose(1, 2)
+
+
+def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Squared distances `(G × P × Q)` between rows of `a (G × P × d)` and `b (G × Q × d)`, clamped at 0."""
+    return torch.bmm(_augment_query(a), _augment_train(b)).clamp_min_(0.0)
+
+
+def _matern52(r2: torch.Tensor) -> torch.Tensor:
+    """Unit-variance Matérn-5/2 correlation (1 + r + r²/3)·exp(−r) from `r2` = r² (consumed: overwritten in
+    place). The squared distances come from a matmul, so tiny negative values from rounding are clamped."""
+    r = r2.clamp_min_(0.0).sqrt_()
+    e = torch.neg(r).exp_()
+    return torch.addcmul(r, r, r, value=1 / 3).add_(1.0).mul_(e)
+
+
+def _blocks(total: int, per_item: int, budget: int) -> Iterator[slice]:
+    """Consecutive slices of `range(total)` holding about `budget // per_item` items each (at least one)."""
+    size = max(1, budget // max(per_item, 1))
+    for start in range(0, total, size):
+        yield slice(start, min(start + size, total))
+
+
+def _cholesky_with_jitter(k: torch.Tensor, signal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Lower Cholesky factors of the SPD matrices `k (g × N × N)` and the jitter `(g,)` each needed; items that do
+    not factor are retried with `JITTERS × signal` added to the diagonal. Raises ModelDiverged past the last."""
+    def factor(matrices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        chol, info = torch.linalg.cholesky_ex(matrices)
+        return chol, (info > 0) | ~torch.isfinite(chol).all(dim=-1).all(dim=-1)
+
+    chol, failed = factor(k)
+    jitter = torch.zeros(k.shape[0], device=k.device, dtype=k.dtype)
+    eye = torch.eye(k.shape[-1], device=k.device, dtype=k.dtype)
+    for level in JITTERS:
+        bad = failed.nonzero().flatten()
+        if bad.numel() == 0:
+            break
+        jitter[bad] = level * signal[bad]
+        chol[bad], failed[bad] = factor(k[bad] + jitter[bad, None, None] * eye)
+    if failed.any():
+        raise ModelDiverged(
+            f"GP kernel matrix could not be factored even with jitter {JITTERS[-1]} × σ_f² "
+            f"({int(failed.sum())} of {k.shape[0]} GPs); the data or hyperparameters are degenerate or non-finite"
+        )
+    return chol, jitter
+
+
+def _factorise(z: torch.Tensor, signal: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cholesky factors `(G × N × N)` of K = σ_f² C(z, z) + σ_n² I for scaled inputs `z (G × N × d)`, built a few
+    GPs at a time so that the peak is the factors plus one block of kernel matrices; and the jitter `(G,)`."""
+    g, n = z.shape[0], z.shape[1]
+    chol = torch.empty(g, n, n, device=z.device, dtype=torch.float64)
+    jitter = torch.zeros(g, device=z.device, dtype=torch.float64)
+    for block in _blocks(g, n * n, _FIT_BLOCK_ELEMENTS):
+        k = _matern52(_sq_dist(z[block], z[block])).mul_(signal[block, None, None])
+        k.diagonal(dim1=-2, dim2=-1).add_(noise[block, None])
+        chol[block], jitter[block] = _cholesky_with_jitter(k, signal[block])
+        del k
+    return chol, jitter
+
+
+def _nll_per_point(y: torch.Tensor, alpha: torch.Tensor, chol: torch.Tensor) -> torch.Tensor:
+    """−log p(y) / N `(G,)` from `y`, α = K⁻¹y `(G × N × 1)` and the Cholesky factor of K."""
+    n = y.shape[1]
+    log_det = 2 * chol.diagonal(dim1=-2, dim2=-1).log().sum(-1)
+    return (0.5 * (y * alpha).sum((1, 2)) + 0.5 * log_det + 0.5 * n * math.log(2 * math.pi)) / n
+
+
+def _nll_and_grad(
+    x: torch.Tensor, y: torch.Tensor, log_ls: torch.Tensor, log_sf: torch.Tensor, log_sn: torch.Tensor
+) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    """Negative log marginal likelihood per point `(G,)` of G GPs on `x (G × M × d)`, `y (G × M × 1)`, and its
+    analytic gradient with respect to the log lengthscales `(G × d)`, log σ_f² `(G,)` and the raw noise `(G,)`
+    (σ_n² = NOISE_FLOOR + exp(raw)).
+
+    With W = K⁻¹ − ααᵀ, ∂nll/∂θ = ½ tr(W ∂K/∂θ) / M, and for the Matérn-5/2 kernel
+    ∂K_ij/∂log ℓ_d = σ_f² (5/3)(1 + r)e^{−r} (x̃_id − x̃_jd)² with x̃ = x/ℓ, so with G' = W ⊙ σ_f²(5/3)(1 + r)e^{−r}
+    the lengthscale gradient is (G'1)ᵀx̃² − diag(x̃ᵀG'x̃), over M: one matrix product instead of d of them.
+    Computed a block of GPs at a time; autograd through the Cholesky would cost several times more time and memory.
+    """
+    g_total, m = x.shape[0], x.shape[1]
+    nll = torch.empty(g_total, dtype=x.dtype, device=x.device)
+    grad_ls, grad_sf, grad_sn = torch.empty_like(log_ls), torch.empty_like(log_sf), torch.empty_like(log_sn)
+    eye = torch.eye(m, dtype=x.dtype, device=x.device)
+    for block in _blocks(g_total, m * m, _FIT_BLOCK_ELEMENTS // 4):
+        sf = log_sf[block].exp()[:, None, None]
+        noise_raw = log_sn[block].exp()
+        xs = x[block] / log_ls[block].exp()[:, None, :]        # x̃ (g × M × d)
+        r = _sq_dist(xs, xs).mul_(5.0).sqrt_()
+        e = torch.exp(-r)
+        k_f = torch.addcmul(r, r, r, value=1 / 3).add_(1.0).mul_(e).mul_(sf)  # σ_f² C
+        k = k_f + (NOISE_FLOOR + noise_raw)[:, None, None] * eye
+        chol, _ = _cholesky_with_jitter(k, sf.flatten())
+        del k
+        alpha = torch.cholesky_solve(y[block], chol)
+        nll[block] = _nll_per_point(y[block], alpha, chol)
+        w = torch.cholesky_inverse(chol).sub_(alpha @ alpha.transpose(1, 2))  # W = K⁻¹ − ααᵀ
+        grad_sf[block] = 0.5 * (w * k_f).sum((1, 2)) / m
+        grad_sn[block] = 0.5 * w.diagonal(dim1=-2, dim2=-1).sum(-1) * noise_raw / m
+        gw = w.mul_(r.add_(1.0).mul_(e).mul_(sf * (5 / 3)))    # G' (g × M × M), symmetric
+        grad_ls[block] = (gw.sum(-1, keepdim=True).transpose(1, 2) @ xs.square()).squeeze(1) - (xs * (gw @ xs)).sum(1)
+        grad_ls[block] /= m
+    return nll, (grad_ls, grad_sf, grad_sn)

@@ -1,0 +1,269 @@
+"""The exact GP model: fits a toy, knows where it has no data, equals slow references, batched equals separate."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from mbrl_mujoco.config import ModelConfig
+from mbrl_mujoco.models import ModelDiverged, model_class
+from mbrl_mujoco.models import gp as gp_module
+from mbrl_mujoco.models.gp import FAITHFUL_NOISE, GaussianProcess
+
+F64 = torch.float64
+TOY_NOISE_STD = 0.1
+
+
+def make_gp(mode="faithful", seeds=(0,), *, in_dim=1, out_dim=1, iters=50, dtype=F64, **kwargs):
+    config = ModelConfig(name="gp", gp_mode=mode, gp_fit_iters=iters)
+    generators = [torch.Generator().manual_seed(s) for s in seeds]
+    return GaussianProcess(in_dim=in_dim, out_dim=out_dim, config=config, generators=generators, dtype=dtype, **kwargs)
+
+
+def toy(n=200, seed=0):
+    """Noisy sin(3x) on x ∈ [−1, 1], shaped (1 × n × 1)."""
+    g = torch.Generator().manual_seed(seed)
+    x = torch.rand(1, n, 1, generator=g, dtype=F64) * 2 - 1
+    return x, torch.sin(3 * x) + TOY_NOISE_STD * torch.randn(x.shape, generator=g, dtype=F64)
+
+
+def random_data(seeds, n, in_dim, out_dim, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(len(seeds), n, in_dim, generator=g, dtype=F64)
+    y = torch.sin(x @ torch.randn(in_dim, out_dim, generator=g, dtype=F64)) + 0.05 * torch.randn(
+        len(seeds), n, out_dim, generator=g, dtype=F64
+    )
+    return x, y
+
+
+GRID = torch.linspace(-1, 1, 101, dtype=F64).view(1, -1, 1)
+
+
+def test_registered_as_gp():
+    assert model_class("gp") is GaussianProcess
+
+
+@pytest.fixture(scope="module")
+def fitted_toy():
+    """The fitted GP after one fit (50 Adam steps, the default) on the toy, with its FitReport."""
+    x, y = toy()
+    model = make_gp("fitted", iters=50)
+    return model, model.fit(x, y)
+
+
+@pytest.mark.parametrize("mode, seed", [("faithful", 1), ("faithful", 2), ("fitted", 0)])
+def test_fits_toy_and_is_uncertain_away_from_data(mode, seed, fitted_toy):
+    if mode == "fitted":
+        model = fitted_toy[0]
+    else:
+        model = make_gp(mode, (seed,))
+        model.fit(*toy())
+    pred = model.predict(GRID)
+    mse = float((pred.mean - torch.sin(3 * GRID)).square().mean())
+    # Bound: the noise variance σ² = 0.01, the error of merely repeating the noisy observations (predicting zero
+    # scores 0.5). Faithful seeds 1 and 2 draw ℓ = 0.94 and 0.08; seed 0 draws ℓ = 0.03, only three data spacings,
+    # and interpolates the noise (MSE ≈ 2.8σ²): the faithful setting's random lengthscales are its weakness.
+    assert mse < TOY_NOISE_STD**2, f"MSE {mse:.4f}, lengthscale {model.lengthscale.flatten().tolist()}"
+    far = model.predict(torch.full((1, 1, 1), 3.0, dtype=F64)).epistemic
+    inside = pred.epistemic.mean()
+    assert far.item() >= 5 * inside.item(), f"variance at x = 3: {far.item():.3g}, inside: {inside.item():.3g}"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_faithful_passes_close_to_training_points(seed):
+    # On noise-free targets the faithful GP's residual at its training points is set by its noise variance, 1e-3
+    # in units of max |y|: it must lie below √1e-3 · max|y|. (On noisy data a long drawn lengthscale smooths the
+    # noise instead, as a GP should.)
+    x, _ = toy()
+    y = torch.sin(3 * x)
+    model = make_gp("faithful", (seed,))
+    model.fit(x, y)
+    residual = (model.predict(x, variance=False).mean - y).square().mean().sqrt()
+    level = math.sqrt(FAITHFUL_NOISE) * y.abs().max()
+    assert residual < level, f"RMS residual {residual:.4g}, noise level {level:.4g}, ℓ = {model.lengthscale.item():.3g}"
+
+
+def test_faithful_hyperparameters_drawn_once_per_seed():
+    a, b = make_gp(seeds=(0, 1), in_dim=3, out_dim=2), make_gp(seeds=(0, 1), in_dim=3, out_dim=2)
+    assert torch.equal(a.lengthscale, b.lengthscale)  # the seed's generator decides
+    assert not torch.equal(a.lengthscale[0], a.lengthscale[1])  # per seed ...
+    assert a.lengthscale.shape == (2, 2, 3)  # ... per output and input dimension
+    assert ((a.lengthscale > 0) & (a.lengthscale <= 1)).all()
+    before = a.lengthscale.clone()
+    x, y = random_data((0, 1), 40, 3, 2)
+    a.fit(x, y)
+    a.fit(x[:, :20], y[:, :20])
+    assert torch.equal(a.lengthscale, before)  # never fitted: kept across episodes
+    assert torch.allclose(a.noise_variance, torch.full((2, 2), FAITHFUL_NOISE, dtype=F64))
+    assert torch.equal(a.signal_variance, torch.ones(2, 2, dtype=F64))
+
+
+def test_faithful_normalisation_is_one_scalar():
+    # Targets × 10 (inputs unchanged): the normalised problem is the same, so the mean scales by 10, variances by 100.
+    x, y = random_data((0,), 60, 2, 2)
+    q = torch.randn(1, 7, 2, dtype=F64)
+    a, b = make_gp(in_dim=2, out_dim=2), make_gp(in_dim=2, out_dim=2)
+    a.fit(x, y)
+    b.fit(x, 10 * y)
+    pa, pb = a.predict(q), b.predict(q)
+    torch.testing.assert_close(pb.mean, 10 * pa.mean)
+    torch.testing.assert_close(pb.epistemic, 100 * pa.epistemic)
+    # One scalar for all target dimensions: the noise in data units is 1e-3 · max|y|² for every output.
+    torch.testing.assert_close(pa.aleatoric, torch.full_like(pa.aleatoric, FAITHFUL_NOISE * float(y.abs().max()) ** 2))
+
+
+def test_fitted_learns_noise_variance_and_warm_starts(fitted_toy):
+    model, first = fitted_toy
+    noise = model.predict(GRID[:, :1]).aleatoric.item()
+    # The ML estimate from 200 points has a relative spread of about √(2/200) = 10 %; allow ±40 %.
+    assert 0.6 * TOY_NOISE_STD**2 < noise < 1.4 * TOY_NOISE_STD**2, f"learnt noise variance {noise:.4g}"
+    assert first.epochs[0] == 50
+    start = model.log_lengthscale.clone()
+    second = model.fit(*toy())  # warm start: continues from the first fit's optimum, not from the initial values
+    assert second.train_loss[0] <= first.train_loss[0] + 1e-3
+    assert (model.log_lengthscale - start).abs().max() < 0.2
+
+
+def test_analytic_marginal_likelihood_gradient_equals_autograd():
+    g = torch.Generator().manual_seed(3)
+    n_gp, m, d = 3, 30, 4
+    x = torch.randn(n_gp, m, d, generator=g, dtype=F64)
+    y = torch.randn(n_gp, m, 1, generator=g, dtype=F64)
+    params = [torch.randn(n_gp, d, generator=g, dtype=F64) * 0.3, torch.randn(n_gp, generator=g, dtype=F64) * 0.3,
+              torch.randn(n_gp, generator=g, dtype=F64) - 3]
+    nll, grads = gp_module._nll_and_grad(x, y, *params)
+
+    leaves = [p.clone().requires_grad_(True) for p in params]
+    log_ls, log_sf, log_sn = leaves
+    r = math.sqrt(5) * torch.cdist(x / log_ls.exp()[:, None], x / log_ls.exp()[:, None])
+    k = log_sf.exp()[:, None, None] * (1 + r + r**2 / 3) * torch.exp(-r)
+    k = k + (gp_module.NOISE_FLOOR + log_sn.exp())[:, None, None] * torch.eye(m, dtype=F64)
+    reference = -torch.distributions.MultivariateNormal(torch.zeros(m, dtype=F64), k).log_prob(y.squeeze(-1)) / m
+    reference.sum().backward()
+    torch.testing.assert_close(nll, reference.detach(), rtol=1e-9, atol=1e-9)
+    for got, leaf in zip(grads, leaves):
+        torch.testing.assert_close(got, leaf.grad, rtol=1e-6, atol=1e-9)
+
+
+def _reference_posterior(model, x, y, q, x_shift, x_scale, y_shift, y_scale):
+    """The obvious GP equations per seed and output: full kernel from cdist, torch.linalg.solve on K + σ_n²I."""
+    means, variances = [], []
+    for s in range(x.shape[0]):
+        m_s, v_s = [], []
+        for o in range(y.shape[2]):
+            ls, sf, sn = model.lengthscale[s, o], model.signal_variance[s, o], model.noise_variance[s, o]
+            a, b = (x[s] - x_shift[s]) / x_scale[s] / ls, (q[s] - x_shift[s]) / x_scale[s] / ls
+
+            def kern(u, v):
+                r = math.sqrt(5) * torch.cdist(u, v)
+                return sf * (1 + r + r**2 / 3) * torch.exp(-r)
+
+            k, k_star = kern(a, a) + sn * torch.eye(a.shape[0], dtype=F64), kern(b, a)
+            target = (y[s, :, o] - y_shift[s, o]) / y_scale[s, o]
+            m_s.append(k_star @ torch.linalg.solve(k, target) * y_scale[s, o] + y_shift[s, o])
+            v_s.append((sf - (k_star * torch.linalg.solve(k, k_star.T).T).sum(1)) * y_scale[s, o] ** 2)
+        means.append(torch.stack(m_s, -1))
+        variances.append(torch.stack(v_s, -1))
+    return torch.stack(means), torch.stack(variances)
+
+
+@pytest.mark.parametrize("mode", ["faithful", "fitted"])
+def test_fast_posterior_equals_slow_reference(mode):
+    seeds, in_dim, out_dim = (0, 1), 3, 2
+    x, y = random_data(seeds, 80, in_dim, out_dim)
+    q = torch.randn(2, 25, in_dim, dtype=F64)
+    model = make_gp(mode, seeds, in_dim=in_dim, out_dim=out_dim, iters=20)
+    model.fit(x, y)
+    if mode == "faithful":  # one scalar per seed, no shift
+        x_shift, y_shift = torch.zeros(2, 1, dtype=F64), torch.zeros(2, out_dim, dtype=F64)
+        x_scale = x.abs().amax((1, 2))[:, None]
+        y_scale = y.abs().amax((1, 2))[:, None].expand(-1, out_dim)
+    else:  # per-dimension standardisation
+        x_shift, x_scale = x.mean(1), x.std(1, correction=0)
+        y_shift, y_scale = y.mean(1), y.std(1, correction=0)
+    mean, var = _reference_posterior(model, x, y, q, x_shift, x_scale, y_shift, y_scale)
+    pred = model.predict(q)
+    torch.testing.assert_close(pred.mean, mean, rtol=0, atol=1e-6)
+    torch.testing.assert_close(pred.epistemic, var, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["faithful", "fitted"])
+def test_batched_equals_separate(mode):
+    seeds, in_dim, out_dim = (0, 1, 2), 3, 2
+    x, y = random_data(seeds, 50, in_dim, out_dim)
+    q = torch.randn(3, 20, in_dim, dtype=F64)
+    batched = make_gp(mode, seeds, in_dim=in_dim, out_dim=out_dim, iters=10, fit_points=30)
+    batched.fit(x, y)
+    together = batched.predict(q)
+    for k, seed in enumerate(seeds):
+        alone = make_gp(mode, (seed,), in_dim=in_dim, out_dim=out_dim, iters=10, fit_points=30)
+        alone.fit(x[k : k + 1], y[k : k + 1])
+        single = alone.predict(q[k : k + 1])
+        for got, want in zip(together, single):
+            torch.testing.assert_close(got[k : k + 1], want, rtol=0, atol=1e-6)
+
+
+def test_mean_without_variance_equals_mean_with_variance():
+    x, y = random_data((0, 1), 60, 4, 3)
+    q = torch.randn(2, 30, 4)
+    model = make_gp(seeds=(0, 1), in_dim=4, out_dim=3, dtype=torch.float32)
+    model.fit(x.float(), y.float())
+    fast, full = model.predict(q, variance=False), model.predict(q)
+    assert fast.epistemic is None and fast.aleatoric is None
+    assert torch.equal(fast.mean, full.mean)
+    assert full.mean.dtype == full.epistemic.dtype == full.aleatoric.dtype == torch.float32
+    assert full.mean.shape == full.epistemic.shape == full.aleatoric.shape == (2, 30, 3)
+    assert (full.epistemic >= 0).all()
+
+
+def test_float32_mean_tracks_float64():
+    x, y = random_data((0,), 200, 6, 3)
+    q = torch.randn(1, 50, 6, dtype=F64)
+    m32, m64 = make_gp(in_dim=6, out_dim=3, dtype=torch.float32), make_gp(in_dim=6, out_dim=3)
+    m32.fit(x, y)
+    m64.fit(x, y)
+    torch.testing.assert_close(m32.predict(q, variance=False).mean.double(), m64.predict(q).mean, rtol=0, atol=1e-4)
+
+
+def test_jitter_escalation_and_divergence():
+    ones = torch.ones(20, 20, dtype=F64)  # rank one: exact Cholesky fails at the second pivot
+    good = torch.eye(20, dtype=F64)
+    k = torch.stack([good, ones])
+    chol, jitter = gp_module._cholesky_with_jitter(k, torch.ones(2, dtype=F64))
+    assert jitter[0] == 0 and jitter[1] > 0
+    torch.testing.assert_close(chol @ chol.transpose(1, 2), k + jitter[:, None, None] * good)
+
+    model = make_gp(in_dim=2, out_dim=1)
+    model.log_lengthscale.fill_(float("nan"))  # hyperparameters gone bad: no jitter can save the factorisation
+    with pytest.raises(ModelDiverged):
+        model.fit(*random_data((0,), 20, 2, 1))
+
+
+def test_bad_inputs_raise_clear_errors():
+    model = make_gp(seeds=(0, 1), in_dim=2, out_dim=1)
+    x, y = random_data((0, 1), 10, 2, 1)
+    with pytest.raises(RuntimeError, match="before fit"):
+        model.predict(x)
+    bad_x, bad_y = x.clone(), y.clone()
+    bad_x[1, 3, 0] = float("nan")
+    bad_y[0, 2, 0] = float("inf")
+    with pytest.raises(ValueError, match="inputs"):
+        model.fit(bad_x, y)
+    with pytest.raises(ValueError, match="targets"):
+        model.fit(x, bad_y)
+    with pytest.raises(ValueError, match="empty buffer"):
+        model.fit(x[:, :0], y[:, :0])
+    with pytest.raises(ValueError, match="targets must have shape"):
+        model.fit(x, y[:1])
+    with pytest.raises(ValueError, match="same N"):
+        model.fit(x, y[:, :5])
+    model.fit(x, y)
+    with pytest.raises(ValueError, match="predict inputs"):
+        model.predict(bad_x)
+    with pytest.raises(ValueError, match="in_dim=2"):
+        model.predict(x[..., :1])
+    with pytest.raises(ValueError, match="faithful, fitted"):
+        GaussianProcess(in_dim=1, out_dim=1, config=ModelConfig(name="gp", gp_mode="magic"),
+                        generators=[torch.Generator()])
