@@ -230,6 +230,19 @@ def default_workers(n_cells: int, device: str, cores: int | None = None) -> int:
     return max(1, min(n_cells, cores))
 
 
+class InlineExecutor:
+    """Runs the cells one after another in the driver process itself (`--workers 0`): no isolation, but a debugger
+    and a profiler see everything. A cell's failure is still recorded and the grid goes on."""
+
+    def __init__(self, threads: int):
+        self.threads = threads
+
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
+        set_threads(self.threads)
+        for index, cell in enumerate(cells):
+            run_one(index, cell, runner, report)
+
+
 class LocalExecutor:
     """A pool of `workers` processes on this machine (spawned; `threads` torch threads each), kept for the whole
     grid so that imports are paid once per worker, not once per cell. The driver hands each idle worker its next

@@ -108,7 +108,7 @@ def test_grid_runs_every_cell_and_records_a_failure(tmp_path, monkeypatch, capsy
     # Re-running retries the failed cell only; the finished ones keep their rows.
     before = {r[0]: r for r in runs_of(db) if r[3] == "done"}
     monkeypatch.delenv("FAKE_FAIL")
-    assert cli_main(bench_args(db, "--workers", "2", "--cell-runner", "test_bench:fake_runner")) == 0
+    assert cli_main(bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner")) == 0
     after = runs_of(db)
     assert all(before[i] in after for i in before)
     assert [r[3] for r in after] == ["done"] * 4
@@ -117,9 +117,8 @@ def test_grid_runs_every_cell_and_records_a_failure(tmp_path, monkeypatch, capsy
 
 
 def test_force_redoes_everything(tmp_path, monkeypatch):
-    monkeypatch.setenv("PYTHONPATH", str(TESTS))
     db = tmp_path / "r.db"
-    args = bench_args(db, "--workers", "1", "--cell-runner", "test_bench:fake_runner", envs="pendulum", models="det_nn")
+    args = bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", envs="pendulum", models="det_nn")
     assert cli_main(args) == 0
     first = runs_of(db)
     assert cli_main(args) == 0
@@ -131,9 +130,8 @@ def test_force_redoes_everything(tmp_path, monkeypatch):
 
 
 def test_changed_configuration_is_a_new_run(tmp_path, monkeypatch):
-    monkeypatch.setenv("PYTHONPATH", str(TESTS))
     db = tmp_path / "r.db"
-    base = bench_args(db, "--workers", "1", "--cell-runner", "test_bench:fake_runner", envs="pendulum", models="det_nn")
+    base = bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", envs="pendulum", models="det_nn")
     assert cli_main(base) == 0
     assert cli_main(base + ["--set", "planner.n_sequences=50"]) == 0
     assert [r[3] for r in runs_of(db)] == ["done", "done"]  # both configurations kept
@@ -168,57 +166,66 @@ def _cells(envs, models, episodes=3):
 
 
 def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
-    """SIGKILL the driver mid-cell; the rerun keeps finished cells, restarts the interrupted one, and the table
-    equals that of an uninterrupted run."""
+    """The real loop (quick profile, 2 seeds, 4 episodes, 2 cells): SIGKILL the driver mid-cell; the rerun keeps the
+    finished cell, restarts the interrupted one, and the table equals that of an uninterrupted run."""
     killed, clean = tmp_path / "killed.db", tmp_path / "clean.db"
-    runner = ["--cell-runner", "test_bench:fake_runner", "--workers", "1"]
-    cmd = [sys.executable, "-m", "mbrl_mujoco", *bench_args(killed, *runner, episodes=4)]
-    env = fake_env(FAKE_DELAY="0.3")
-    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    grid_args = dict(envs="pendulum,inverted_pendulum", models="det_nn", episodes=4)
+    # one torch thread: results must not depend on the thread count, and on a shared machine more threads crawl
+    command = lambda db: [sys.executable, "-m", "mbrl_mujoco",  # noqa: E731
+                          *bench_args(db, "--workers", "1", "--threads", "1", **grid_args)]
+    proc = subprocess.Popen(command(killed), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        # wait until one cell is done and the next has stored at least one episode, then kill mid-cell
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            if killed.exists():
-                try:
-                    runs = runs_of(killed)
-                    rows = episodes_of(killed)
-                except sqlite3.OperationalError:
-                    runs, rows = [], []
-                running = [r for r in runs if r[3] == "running"]
-                if any(r[3] == "done" for r in runs) and running and any(
-                    (row[0], row[1]) == running[0][1:3] for row in rows
-                ):
-                    break
-            time.sleep(0.05)
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None:
+            if _finished_one_and_midway_through_another(killed):
+                break
+            time.sleep(0.02)
         else:
-            pytest.fail("the grid never got to a second cell: " + proc.communicate(timeout=5)[0].decode())
+            pytest.fail("the grid never got midway through its second cell: " + proc.communicate(timeout=5)[0].decode())
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
     before = runs_of(killed)
-    finished_before = [r for r in before if r[3] == "done"]
-    assert [r[3] for r in before].count("running") == 1
+    assert sorted(r[3] for r in before) == ["done", "running"]
+    partial = len(episodes_of(killed))
+    assert 2 * 4 < partial < 2 * 2 * 4  # one cell complete, the other part-way
 
-    out = subprocess.run(cmd, env=fake_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(command(killed), cwd=tmp_path, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stdout + out.stderr
+    assert "1 cells run, 1 finished earlier" in out.stdout
     after = runs_of(killed)
-    assert all(r in after for r in finished_before)  # finished cells were not re-run
-    assert [r[3] for r in after] == ["done"] * 4
+    assert [r for r in before if r[3] == "done"][0] in after  # the finished cell was not re-run
+    assert [r[3] for r in after] == ["done", "done"]
     rows = episodes_of(killed)
-    assert len(rows) == len({r[:4] for r in rows}) == 4 * 2 * 4  # every (cell, seed, episode) exactly once
+    assert len(rows) == len({r[:4] for r in rows}) == 2 * 2 * 4  # every (cell, seed, episode) exactly once
 
-    subprocess.run([sys.executable, "-m", "mbrl_mujoco", *bench_args(clean, *runner, episodes=4)],
-                   env=fake_env(), cwd=tmp_path, capture_output=True, check=True, timeout=120)
+    # the uninterrupted run, in this process (--workers 0): the same numbers whatever process ran the cells
+    assert cli_main(bench_args(clean, "--workers", "0", "--threads", "1", **grid_args)) == 0
     assert rows == episodes_of(clean)
-    tables = [
-        subprocess.run([sys.executable, "-m", "mbrl_mujoco", "table", "--results", str(db), "--format", "json"],
-                       capture_output=True, text=True, check=True).stdout
-        for db in (killed, clean)
-    ]
-    assert tables[0] == tables[1]
+    tables = [_table_text(db) for db in (killed, clean)]
+    returns = [t.split("### Compute time")[0] for t in tables]  # wall-clock times differ, of course
+    assert "### Returns" in returns[0] and returns[0] == returns[1]
+
+
+def _table_text(db: Path, fmt: str = "markdown") -> str:
+    from mbrl_mujoco.results import summarize
+    from mbrl_mujoco.viz.tables import render
+
+    with ResultsStore(db, readonly=True) as store:
+        return render(summarize(store), fmt)
+
+
+def _finished_one_and_midway_through_another(db: Path) -> bool:
+    if not db.exists():
+        return False
+    try:
+        runs, rows = runs_of(db), episodes_of(db)
+    except sqlite3.OperationalError:  # the store is being created
+        return False
+    running = [(env, model) for _, env, model, status, _ in runs if status == "running"]
+    return any(r[3] == "done" for r in runs) and bool(running) and any(row[:2] == running[0] for row in rows)
 
 
 # -- bad input: refused before any work, and never damaging a store ------------------------------------------------

@@ -53,7 +53,7 @@ def store_path(tmp_path):
             for e in range(EPISODES):
                 store.add_episode(run, SEEDS, EpisodeEvent(
                     e, np.array([r[e] for r in returns], float),
-                    diagnostics={"one_step_mse": np.array([0.5, 1.0, np.nan]) if e else np.full(3, np.nan)},
+                    diagnostics={"train_loss": np.full(3, 0.1), "one_step_mse": np.array([0.5, 1.0, np.nan]) if e else np.full(3, np.nan)},
                     timing={"planning": 0.5, "training": 0.25, "simulation": 0.125},
                 ), wall_s=WALL[model])
             store.finish_run(run)
@@ -92,6 +92,7 @@ def test_json_carries_mean_se_count_per_cell(store_path):
         assert c["wall_rel_det_nn"] == pytest.approx(WALL[model] / WALL["det_nn"])
         assert c["time_planning_s"] == pytest.approx(0.5 * EPISODES)
         assert c["diag_one_step_mse"] == pytest.approx(0.75)
+        assert c["diag_train_loss"] == pytest.approx(0.1)
     # best per task among the learnt models (the oracle never counts)
     assert {k for k, c in cells.items() if c["best"]} == {("det_ensemble", "pendulum"), ("det_nn", "reacher")}
 
@@ -131,7 +132,9 @@ def test_markdown_numbers_and_bold(store_path):
     compute = text.split("### Compute time")[1].split("###")[0]
     assert "| Deterministic Ensemble | 20 s (2.5×) | 20 s (2.5×) |" in compute
     assert "| Deterministic NN | 8 s (1.0×) | 8 s (1.0×) |" in compute
-    assert "### Model diagnostic: one_step_mse" in text
+    assert "### Model diagnostics: one-step prediction error" in text and "train_loss" not in text
+    diag = text.split("### Model diagnostics: one-step prediction error")[1]
+    assert "| Deterministic NN | 0.75 | 0.75 |" in diag
 
 
 def test_latex_numbers_and_bold(store_path):

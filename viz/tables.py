@@ -35,6 +35,19 @@ TASK_LABELS = {
 REFERENCE_MODELS = ("oracle",)
 """Rows shown for reference below the models and never bolded: the oracle is an upper bound, not a contender."""
 
+TIME_PARTS = ("planning", "training", "simulation", "diagnostics")
+"""The loop's wall-clock split per episode (its `timing` names)."""
+DIAGNOSTIC_TABLES = {
+    "one_step_mse": ("one-step prediction error", "MSE of the predicted next observation, lower is better"),
+    "open_loop_mse": ("open-loop prediction error", "MSE after the evaluation horizon (20 steps) predicted "
+                      "open-loop along the executed actions, lower is better"),
+    "nll": ("predictive NLL", "Gaussian negative log-likelihood per dimension of the true next observation, "
+            "lower is better"),
+    "coverage_95": ("calibration", "fraction of true next-observation coordinates inside the predicted 95 % "
+                    "interval; 0.95 is calibrated"),
+}
+"""Diagnostics shown as tables (all diagnostics, training losses included, are in the CSV and JSON)."""
+
 STATISTIC = (
     "mean return over all episodes and seeds ± standard error of that pooled sample, "
     "std(ddof=1)/sqrt(seeds × episodes) (the paper's statistic); best learnt model per task in bold"
@@ -118,14 +131,15 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
               "robust", lambda c: _num(c.robustness)),
         table("Compute time", "wall-clock of the whole cell (its seeds run together) and relative to det_nn on "
               "the same task", lambda c: _wall(c.wall, det_nn_wall.get(c.env))),
-        table("Time split", "seconds per episode spent planning / training / simulating",
-              lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True)
-                                   for k in ("planning", "training", "simulation"))),
+        table("Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
+              lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True) for k in TIME_PARTS)),
     ]
-    names = list(dict.fromkeys(name for c in cells for name in c.diagnostics))
-    for name in names:
-        tables.append(table(f"Model diagnostic: {name}", "mean over the episodes (measured before training on "
-                            "each) and seeds where defined", lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
+    present = {name for c in cells for name in c.diagnostics}
+    for name, (title, note) in DIAGNOSTIC_TABLES.items():
+        if name in present:
+            tables.append(table(f"Model diagnostics: {title}", f"{note}; measured on each episode before training "
+                                "on it, mean over episodes 1 onward and seeds; — where the model reports no variance",
+                                lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
     return tables
 
 
@@ -236,7 +250,7 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
                 "random_return": c.random_return, "oracle_return": c.oracle_return,
                 "wall_s": c.wall, "wall_rel_det_nn": c.wall / det_nn_wall[c.env] if det_nn_wall.get(c.env) else None,
                 "wall_per_episode_s": c.wall_per_episode,
-                **{f"time_{k}_s": c.timing.get(k) for k in ("planning", "training", "simulation")},
+                **{f"time_{k}_s": c.timing.get(k) for k in TIME_PARTS},
                 **{f"diag_{k}": v for k, v in c.diagnostics.items()},
             }
             out.append({k: _finite_or_none(v) for k, v in record.items()})

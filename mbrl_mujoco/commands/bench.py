@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--executor", default="local", choices=EXECUTORS,
                         help="local: a process pool on this machine (default); ray: one Ray task per cell")
     parser.add_argument("--workers", type=int, default=None,
-                        help="local executor: worker processes (default: one per core, one on a GPU)")
+                        help="local executor: worker processes (default: one per core, one on a GPU); "
+                             "0 runs the cells in this process, for debugging")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch threads per cell (default: cores / workers locally, 1 per Ray task)")
     parser.add_argument("--ray-address", default=None, metavar="ADDR",
@@ -96,8 +97,8 @@ def main(args: argparse.Namespace) -> int:
         models = parse_names(args.models, MODEL_NAMES, "model")
         if args.n_seeds < 1:
             raise ValueError(f"--n-seeds must be at least 1, got {args.n_seeds}")
-        if args.workers is not None and args.workers < 1:
-            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+        if args.workers is not None and args.workers < 0:
+            raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
         if args.threads is not None and args.threads < 1:
             raise ValueError(f"--threads must be at least 1, got {args.threads}")
         overrides = parse_set(args.overrides)
@@ -116,6 +117,8 @@ def main(args: argparse.Namespace) -> int:
     with store:
         if args.executor == "ray":
             executor = grid.RayExecutor(args.ray_address, threads=args.threads or 1)
+        elif args.workers == 0:
+            executor = grid.InlineExecutor(args.threads or grid.available_cores())
         else:
             workers = args.workers or grid.default_workers(len(cells), cells[0].device)
             threads = args.threads or max(1, grid.available_cores() // workers)
