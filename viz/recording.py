@@ -330,6 +330,8 @@ class RerunRecorder(BaseObserver):
                 rr.SeriesLines(colors=[_BAND, _BAND], names=[f"−{BAND_SIGMAS:g}σ", f"+{BAND_SIGMAS:g}σ"], widths=[0.5, 0.5]),
                 static=True,
             )
+            for part in ("chosen", "executed", "band", "runners_up"):  # 2D views draw y downward; flip it up
+                rec.log(f"plan/{name}/{part}", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
             rec.log(f"plan/{name}/chosen", rr.LineStrips2D.from_fields(colors=[_PLANNED], radii=[_LINE]), static=True)
             rec.log(f"plan/{name}/executed", rr.LineStrips2D.from_fields(colors=[_EXECUTED], radii=[_LINE]), static=True)
             rec.log(f"plan/{name}/band", rr.LineStrips2D.from_fields(colors=[_BAND], radii=[_THIN_LINE]), static=True)
