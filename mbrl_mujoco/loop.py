@@ -235,15 +235,15 @@ def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
             explored = explorer.coin(episode)
             if episode == 0:
                 plan = None
-                action = explorer.random_action()
+                action = explorer.random_action().to("cpu", torch.float64).numpy()
             else:
                 obs_t = torch.as_tensor(obs, device=device, dtype=dtype)
                 with torch.no_grad():
                     plan = planner(obs_t, physics=physics, uncertainty=bool(step_observers))
-                    exploration = explorer(obs_t)
-                mask = torch.as_tensor(explored, device=device)[:, None]
-                action = torch.where(mask, exploration, torch.as_tensor(plan.actions[:, 0], device=device, dtype=dtype))
-            action = action.to("cpu", torch.float64).numpy()
+                    exploration = explorer(obs_t, explored)
+                action = plan.actions[:, 0].copy()
+                if exploration is not None:
+                    action[explored] = exploration.to("cpu", torch.float64).numpy()[explored]
             toc = time.perf_counter()
             clock["planning"] += toc - tic
 

@@ -268,3 +268,24 @@ def test_uniform_rows_equal_single_seed_draws():
     batched = uniform([s.planner for s in seed_streams([0, 1, 2])], (4, 2), low, high)
     alone = uniform([SeedStreams.from_seed(2).planner], (4, 2), low, high)
     assert torch.equal(batched[2], alone[0])
+
+
+def test_explorer_asks_the_model_only_when_a_seed_explores_and_rolls_back_the_others_streams():
+    class Noisy(LinearModel):  # draws from each seed's generator in every predict, like MC dropout's masks
+        def predict(self, inputs, *, variance=True):
+            self.calls += 1
+            noise = torch.stack([torch.rand(inputs.shape[1], 1, generator=g, dtype=torch.float64) for g in self.generators])
+            return Prediction(inputs[..., :1] * 0, noise if variance else None, None)
+
+    task = ToyTask(1, [-1.0], [1.0], lambda obs, act: obs[..., 0])
+    model = Noisy(torch.zeros(3, 1, 1), torch.zeros(3, 1, 1))
+    streams = seed_streams(range(3))
+    explorer = Explorer(task, model, PlannerConfig(), [s.coin for s in streams], [s.candidates for s in streams])
+    obs = torch.zeros(3, 1, dtype=torch.float64)
+    assert explorer(obs, np.zeros(3, dtype=bool)) is None and model.calls == 0
+    before = [g.get_state() for g in model.generators]
+    action = explorer(obs, np.array([False, True, False]))
+    assert action.shape == (3, 1) and model.calls == 1
+    after = [g.get_state() for g in model.generators]
+    assert torch.equal(before[0], after[0]) and torch.equal(before[2], after[2])
+    assert not torch.equal(before[1], after[1])

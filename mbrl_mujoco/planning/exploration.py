@@ -1,9 +1,10 @@
 """Exploration (the paper's Algorithm 3 and its ε-greedy switch): information gain over random candidate actions.
 
-Every step after the random first episode, every seed draws its candidates and the model scores them, whether or
-not that seed's coin says explore. This costs one small predict call per step (S × 50 rows beside the planner's
-S × N × H) and keeps every seed's streams, the model's dropout masks included, independent of the other seeds'
-coins: drawing only when some seed explores would advance seed k's model stream on another seed's coin.
+Streams. Every step, every seed draws its coin and its candidates, whether it explores or not, so those streams
+advance in lockstep. The model is queried only on steps where some seed explores (the GP's variance costs O(M²) per
+candidate, so querying every step would cost it a third of the planning time), and the query's draws from the
+model's streams (the dropout masks of MC dropout) are rolled back for the seeds that did not explore. So seed k's
+streams never depend on the other seeds' coins, and seed k alone equals seed k beside others.
 """
 
 from __future__ import annotations
@@ -81,6 +82,15 @@ class Explorer:
         """A uniformly random action per seed `(S × act_dim)` (the random first episode), from the candidate stream."""
         return self.candidates()[:, 0]
 
-    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
-        """The exploration action of every seed `(S × act_dim)` from `obs (S × obs_dim)`."""
-        return information_gain(self.model, obs, self.candidates())
+    def __call__(self, obs: torch.Tensor, explore: np.ndarray) -> torch.Tensor | None:
+        """The exploration action of every seed `(S × act_dim)` from `obs (S × obs_dim)`, or None when no seed
+        explores (`explore (S,)` bool, this step's coins). Only the exploring seeds' model streams advance."""
+        candidates = self.candidates()
+        if not explore.any():
+            return None
+        idle = [g for g, on in zip(self.model.generators, explore) if not on]
+        saved = [g.get_state() for g in idle]
+        action = information_gain(self.model, obs, candidates)
+        for g, state in zip(idle, saved):
+            g.set_state(state)
+        return action

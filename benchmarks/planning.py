@@ -1,0 +1,171 @@
+"""Milliseconds per control step of the planner for each model, beside the bare forward passes that step needs.
+
+    python -m benchmarks.planning [--envs pendulum half_cheetah] [--models det_nn gp] [--seeds 1 5]
+                                  [--repeats 3] [--budget 60] [--threads N] [--device cpu|cuda]
+
+A control step after the random episode is what the loop does at every step: random shooting (sample S × N × H
+actions, `imagine`, score with the task's reward, top-k, copy the plan to the host) and the exploration draws
+(coins and candidates; the model is asked only on the ~ε·S steps where some seed explores). The `bare` column is the
+model's own cost for that step, measured in the same run on the same shapes: H calls of
+`predict(S × N rows, variance=False)`; for the oracle, which has no predict, one `imagine` (its batched simulator
+rollout). `overhead` = step / bare. `explore` is the extra cost of a step on which some seed explores (one
+`predict(S × 50 rows, variance=True)`).
+
+Settings are the paper profile's (N = 500, H = 20, Table 4 widths, E = 5, T = 20), the model fitted once (one
+epoch: weights do not change the cost) on a full buffer of 2000 random transitions per seed. A configuration whose
+first probe call predicts more than `--budget` seconds for its measurement is not timed; its row shows the
+extrapolated step time, marked `~`. Times are medians; `cpu` is this process's CPU time per step (all threads),
+which other processes on a shared machine disturb much less than wall time.
+
+Targets (issue 4): overhead ≤ 1.3× for det_nn on half_cheetah; S = 5 ≤ 2× S = 1 for det_nn on pendulum.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from benchmarks._common import Timing, matmul_gflops, peak_memory_mib, print_table, timing
+from mbrl_mujoco.config import resolve_config
+from mbrl_mujoco.loop import ReplayBuffer, build_model
+from mbrl_mujoco.models import MODEL_NAMES
+from mbrl_mujoco.planning.exploration import Explorer
+from mbrl_mujoco.planning.random_shooting import RandomShooting
+from mbrl_mujoco.seeding import seed_streams
+from mbrl_mujoco.sim import make_sim
+from mbrl_mujoco.tasks import get_task
+
+
+def random_buffer(task, sim, streams, size: int, device, dtype) -> tuple[ReplayBuffer, np.ndarray, np.ndarray]:
+    """`size` random transitions per seed (episodes of the task's horizon), and the last observations and states."""
+    buffer = ReplayBuffer(len(streams), size, task.obs_dim, task.act_dim, device=device, dtype=dtype)
+    rng = np.random.default_rng(0)
+    while len(buffer) < size:
+        obs = sim.reset([s.reset for s in streams])
+        rows = []
+        for _ in range(min(task.horizon, size - len(buffer))):
+            action = rng.uniform(task.act_low, task.act_high, (len(streams), task.act_dim))
+            next_obs = sim.step(action)
+            rows.append((obs, action, next_obs))
+            obs = next_obs
+        buffer.extend(*[torch.as_tensor(np.stack(x, axis=1), device=device, dtype=dtype) for x in zip(*rows)])
+    return buffer, obs, sim.get_state()
+
+
+def measure(env: str, model_name: str, n_seeds: int, *, repeats: int, budget: float, device: str) -> dict:
+    config = resolve_config(
+        env, model_name, profile="paper", seeds=range(n_seeds), device=device, overrides={"model.train.max_epochs": "1"}
+    )
+    task = get_task(env)
+    streams = seed_streams(config.seeds, config.device)
+    sim = make_sim(task, n_seeds, config.backend)
+    dtype = config.torch_dtype
+    model = build_model(config, task, [s.model for s in streams])
+    buffer, obs, physics = random_buffer(task, sim, streams, config.buffer_size, config.device, dtype)
+    model.fit(*buffer.training_data())
+    planner = RandomShooting(task, model, config.planner, [s.planner for s in streams])
+    explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
+    obs_t = torch.as_tensor(obs, device=config.device, dtype=dtype)
+    n, h = config.planner.n_sequences, config.planner.horizon
+
+    nobody, everybody = np.zeros(n_seeds, dtype=bool), np.ones(n_seeds, dtype=bool)
+
+    def step():
+        with torch.no_grad():
+            explorer.coin(1)
+            plan = planner(obs_t, physics=physics, uncertainty=False)
+            explorer(obs_t, nobody)
+        return plan
+
+    def explore():
+        with torch.no_grad():
+            return explorer(obs_t, everybody)
+
+    actions = planner.sample()
+    queries = torch.cat([obs_t[:, None].expand(-1, n, -1), actions[:, :, 0]], dim=-1)
+    predicts = True
+    try:
+        model.predict(queries[:, :1], variance=False)
+    except NotImplementedError:
+        predicts = False
+
+    def bare():
+        with torch.no_grad():
+            if not predicts:
+                return model.imagine(obs_t, actions, physics=physics)
+            for _ in range(h):
+                model.predict(queries, variance=False)
+
+    # One probe call of the model's share, to decide whether a full measurement fits the budget.
+    tic = time.perf_counter()
+    with torch.no_grad():
+        model.imagine(obs_t, actions, physics=physics) if not predicts else model.predict(queries, variance=False)
+    probe = (time.perf_counter() - tic) * (1 if not predicts else h)
+    row = {"env": env, "model": model_name, "S": n_seeds}
+    if probe * 2 * (repeats + 1) > budget:
+        row.update(step=Timing(probe, float("nan")), bare=None, explore=None, estimated=True)
+    else:
+        row.update(
+            step=timing(step, repeats=repeats), bare=timing(bare, repeats=repeats),
+            explore=timing(explore, repeats=repeats), estimated=False,
+        )
+    if hasattr(sim, "close"):
+        sim.close()
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--envs", nargs="+", default=["pendulum", "half_cheetah"])
+    parser.add_argument("--models", nargs="+", default=list(MODEL_NAMES), choices=MODEL_NAMES)
+    parser.add_argument("--seeds", nargs="+", type=int, default=[1, 5], help="seed counts S to measure")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--budget", type=float, default=60.0, help="seconds one configuration may take to measure")
+    parser.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    gflops = matmul_gflops(device=args.device)
+    rows, results = [], {}
+    for env in args.envs:
+        for model in args.models:
+            for s in args.seeds:
+                r = measure(env, model, s, repeats=args.repeats, budget=args.budget, device=args.device)
+                results[env, model, s] = r
+                mark = "~" if r["estimated"] else ""
+                bare = r["bare"]
+                one = results.get((env, model, args.seeds[0]))
+                lockstep = (
+                    f"{r['step'].cpu / one['step'].cpu:.2f}x"
+                    if one is not None and s != args.seeds[0] and not r["estimated"] and not one["estimated"]
+                    else "–"
+                )
+                rows.append([
+                    env, model, s,
+                    f"{mark}{1e3 * r['step'].wall:.1f}",
+                    "–" if r["estimated"] else f"{1e3 * r['step'].cpu:.1f}",
+                    "–" if bare is None else f"{1e3 * bare.wall:.1f}",
+                    "–" if bare is None else f"{1e3 * bare.cpu:.1f}",
+                    "–" if bare is None else f"{r['step'].cpu / bare.cpu:.2f}x",
+                    lockstep,
+                    "–" if r["explore"] is None else f"{1e3 * r['explore'].cpu:.1f}",
+                ])
+                print(f"  measured {env}/{model} S={s}: {mark}{1e3 * r['step'].wall:.1f} ms", flush=True)
+    print()
+    print_table(
+        ["env", "model", "S", "step ms", "step cpu ms", "bare ms", "bare cpu ms", "overhead (cpu)",
+         f"vs S={args.seeds[0]} (cpu)", "explore cpu ms"],
+        rows,
+        title=(
+            f"planning step, paper sizes (N=500, H=20), device {args.device}, torch threads {torch.get_num_threads()}; "
+            f"dense matmul {gflops:.0f} GFLOP/s; peak memory {peak_memory_mib():.0f} MiB"
+        ),
+    )
+
+
+if __name__ == "__main__":
+    main()
