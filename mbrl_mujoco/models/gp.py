@@ -56,10 +56,10 @@ LEARNING_RATE = 0.05
 FIT_POINTS = 500
 """Default size of the per-seed random subset on which the fitted GP's marginal likelihood is optimised."""
 
-# Elements of the largest (B × N) or (N × N) intermediate per block of GPs. On a CPU one GP at a time keeps a
-# 500 × 2000 cross-kernel (4 MB in float32) in cache through its six elementwise passes, which is what makes the
-# posterior mean fast; a GPU wants the whole batch in one call.
-_BLOCK_ELEMENTS = {"cpu": 2**19, "cuda": 2**28}
+# Cross-kernel entries per block at prediction. On a CPU a block of 2**17 (a 65 × 2000 slab of one GP: 1 MiB in
+# float64, with its float32 copies about 2.5 MiB) stays in cache through the six elementwise passes of the Matérn
+# terms, which is what bounds the posterior mean's time; a GPU wants the whole batch in one call.
+_BLOCK_ELEMENTS = {"cpu": 2**17, "cuda": 2**28}
 _FIT_BLOCK_ELEMENTS = 2**23
 """Kernel-matrix elements per block while factorising (64 MiB in float64), bounding the fit's peak memory."""
 
@@ -264,16 +264,20 @@ class GaussianProcess(DynamicsModel):
         mean = torch.empty(s * out, b, device=self.device, dtype=self.dtype)
         var = torch.empty(s * out, b, device=self.device, dtype=torch.float64) if variance else None
         signal = post["signal"].flatten()
-        for block in _blocks(s * out, b * n, _BLOCK_ELEMENTS.get(self.device.type, _BLOCK_ELEMENTS["cuda"])):
-            # Squared distances in float64: with lengthscales down to ~1e-3, ‖x̃‖² reaches 1e6 and float32's
-            # cancellation in ‖x‖² + ‖z‖² − 2x·z would cost whole units of r² between near neighbours.
-            r2 = torch.bmm(x_aug[block], post["z_aug"][block])
-            corr = _matern52(r2.to(self.dtype))  # (g × B × N), unit signal variance
-            torch.bmm(corr, post["alpha"][block], out=mean[block].unsqueeze(-1))
-            if var is not None:
-                sf = signal[block, None]
-                v = torch.linalg.solve_triangular(post["chol"][block], corr.transpose(1, 2).double(), upper=False)
-                var[block] = (sf - sf.square() * v.square().sum(dim=1)).clamp_min_(0.0)
+        budget = _BLOCK_ELEMENTS.get(self.device.type, _BLOCK_ELEMENTS["cuda"])
+        rows = max(1, min(b, budget // n))  # query rows per cross-kernel block when one GP alone exceeds the budget
+        for block in _blocks(s * out, b * n, budget):
+            for start in range(0, b, rows):
+                part = slice(start, start + rows)
+                # Squared distances in float64: with lengthscales down to ~1e-3, ‖x̃‖² reaches 1e6 and float32's
+                # cancellation in ‖x‖² + ‖z‖² − 2x·z would cost whole units of r² between near neighbours.
+                r2 = torch.bmm(x_aug[block, part], post["z_aug"][block])
+                corr = _matern52(r2.to(self.dtype))  # (g × rows × N), unit signal variance
+                mean[block, part] = torch.bmm(corr, post["alpha"][block]).squeeze(-1)
+                if var is not None:
+                    sf = signal[block, None]
+                    v = torch.linalg.solve_triangular(post["chol"][block], corr.transpose(1, 2).double(), upper=False)
+                    var[block, part] = (sf - sf.square() * v.square().sum(dim=1)).clamp_min_(0.0)
         mean = mean.view(s, out, b).transpose(1, 2) + post["y_shift"]
         if var is None:
             return Prediction(mean=mean, epistemic=None, aleatoric=None)
@@ -310,11 +314,13 @@ def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def _matern52(r2: torch.Tensor) -> torch.Tensor:
-    """Unit-variance Matérn-5/2 correlation (1 + r + r²/3)·exp(−r) from `r2` = r² (consumed: overwritten in
-    place). The squared distances come from a matmul, so tiny negative values from rounding are clamped."""
+    """Unit-variance Matérn-5/2 correlation (1 + r + r²/3) / exp(r) from `r2` = r² (consumed: overwritten in
+    place). The squared distances come from a matmul, so tiny negative values from rounding are clamped. Dividing
+    by exp(r) saves the pass that exp(−r) would need for the negation; where exp(r) overflows the quotient is the
+    correct 0."""
     r = r2.clamp_min_(0.0).sqrt_()
-    e = torch.neg(r).exp_()
-    return torch.addcmul(r, r, r, value=1 / 3).add_(1.0).mul_(e)
+    e = torch.exp(r)
+    return torch.addcmul(r, r, r, value=1 / 3).add_(1.0).div_(e)
 
 
 def _blocks(total: int, per_item: int, budget: int) -> Iterator[slice]:

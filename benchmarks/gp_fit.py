@@ -1,0 +1,144 @@
+"""The GP's cost per task at the paper's sizes: fit time per episode, posterior-mean and variance time, peak memory.
+
+    python -m benchmarks.gp_fit [--tasks pendulum half_cheetah] [--seeds 1 5] [--modes faithful fitted]
+                                [--repeats 5] [--threads N] [--dtype float32]
+
+Per task (inputs obs + act → outputs obs, buffer N = 2000 transitions) and S seeds, in a fresh process per row so
+that its peak resident memory is its own:
+- `fit 1`, `fit 2`: two consecutive `fit()` calls on the full buffer. The faithful GP has no hyperparameters to
+  learn, so both are one factorisation; the fitted GP's first fit starts from the initial hyperparameters and the
+  second warm-starts from the first (`gp_fit_iters` Adam steps on a random subset of `fit_points` rows each,
+  then the factorisation on all 2000);
+- `mean`: `predict(variance=False)` for 500 inputs per seed, what planning calls H = 20 times per control step;
+- `var`: `predict()` with variances for 50 inputs per seed, what information-gain exploration asks for;
+- `GF/s`: the floating-point rate of `mean` (its matmul and elementwise work, see `mean_flops`);
+- `peak MiB`: the process's peak resident memory (the float64 Cholesky factors S × out × N² dominate).
+Times are medians of `--repeats` (fits: one each); wall clock, with this process's CPU seconds beside where they
+differ, since the machine may be shared. The dense matmul rates (float32, float64) are printed above the table.
+The buffer is random (explicit generator): the costs do not depend on the values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import torch
+
+from benchmarks._common import matmul_gflops, peak_memory_mib, print_table, timing
+from mbrl_mujoco.config import ModelConfig
+from mbrl_mujoco.models import model_class
+from mbrl_mujoco.tasks import TASK_NAMES, get_task
+
+BUFFER = 2000
+PLAN_BATCH = 500
+EXPLORE_BATCH = 50
+
+
+def mean_flops(seeds: int, out_dim: int, in_dim: int, batch: int, n: int) -> float:
+    """FLOPs of one posterior mean: per GP the squared-distance product (2·B·N·(in+2)), about 8 elementwise
+    operations per cross-kernel entry (clamp, sqrt, exp, r + r²/3, + 1, ÷) and the product with α (2·B·N)."""
+    return seeds * out_dim * batch * n * (2 * (in_dim + 2) + 8 + 2)
+
+
+def one_row(task_name: str, seeds: int, mode: str, repeats: int, dtype: torch.dtype) -> dict:
+    """Measure one (task, S, mode) cell in this process."""
+    task = get_task(task_name)
+    in_dim, out_dim = task.obs_dim + task.act_dim, task.obs_dim
+    generator = torch.Generator().manual_seed(0)
+    inputs = torch.randn(seeds, BUFFER, in_dim, generator=generator)
+    targets = 0.1 * torch.randn(seeds, BUFFER, out_dim, generator=generator)
+    plan = torch.randn(seeds, PLAN_BATCH, in_dim, generator=generator)
+    explore = torch.randn(seeds, EXPLORE_BATCH, in_dim, generator=generator)
+    model = model_class("gp")(
+        in_dim=in_dim,
+        out_dim=out_dim,
+        config=ModelConfig(name="gp", gp_mode=mode),
+        generators=[torch.Generator().manual_seed(s) for s in range(seeds)],
+        dtype=dtype,
+    )
+    fits = [timing(lambda: model.fit(inputs, targets), repeats=1, warmup=0) for _ in range(2)]
+    mean = timing(lambda: model.predict(plan, variance=False), repeats=repeats)
+    var = timing(lambda: model.predict(explore), repeats=max(1, repeats // 2))
+    return {
+        "task": task_name,
+        "dims": f"{task.obs_dim}+{task.act_dim}→{out_dim}",
+        "S": seeds,
+        "mode": mode,
+        "fit": [tuple(f) for f in fits],
+        "mean": tuple(mean),
+        "var": tuple(var),
+        "gflops": mean_flops(seeds, out_dim, in_dim, PLAN_BATCH, BUFFER) / mean.wall / 1e9,
+        "peak_mib": peak_memory_mib(),
+        "jitter": float(model.jitter.max()),
+    }
+
+
+def _seconds(wall: float, cpu: float, unit: float = 1.0, digits: int = 2) -> str:
+    text = f"{wall * unit:.{digits}f}"
+    threads = torch.get_num_threads()
+    # CPU seconds are shown when they differ from wall × threads by more than a third: the process waited.
+    if cpu < 0.67 * wall * threads:
+        text += f" ({cpu * unit:.{digits}f} cpu)"
+    return text
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", nargs="+", default=list(TASK_NAMES), choices=TASK_NAMES)
+    parser.add_argument("--seeds", nargs="+", type=int, default=[1, 5], help="seed counts S to measure")
+    parser.add_argument("--modes", nargs="+", default=["faithful", "fitted"], choices=["faithful", "fitted"])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    parser.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="model dtype")
+    parser.add_argument("--one", nargs=3, metavar=("TASK", "S", "MODE"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    dtype = getattr(torch, args.dtype)
+    if args.one:
+        task, seeds, mode = args.one
+        print(json.dumps(one_row(task, int(seeds), mode, args.repeats, dtype)))
+        return
+
+    load = os.getloadavg()[0]
+    title = (
+        f"GP at N = {BUFFER}, model dtype {args.dtype}, {torch.get_num_threads()} torch threads; "
+        f"dense matmul {matmul_gflops():.0f} GFLOP/s float32, {matmul_gflops(dtype=torch.float64):.0f} float64; "
+        f"load average {load:.1f} on {os.cpu_count()} cores"
+    )
+    rows = []
+    for mode in args.modes:
+        for task in args.tasks:
+            for seeds in args.seeds:
+                command = [sys.executable, "-m", "benchmarks.gp_fit", "--one", task, str(seeds), mode,
+                           "--repeats", str(args.repeats), "--dtype", args.dtype]
+                if args.threads:
+                    command += ["--threads", str(args.threads)]
+                start = time.perf_counter()
+                result = subprocess.run(command, capture_output=True, text=True, check=False)
+                if result.returncode != 0:
+                    rows.append([task, "", seeds, mode, "failed: " + result.stderr.strip().splitlines()[-1]] + [""] * 6)
+                    continue
+                r = json.loads(result.stdout.strip().splitlines()[-1])
+                rows.append([
+                    r["task"], r["dims"], r["S"], r["mode"],
+                    _seconds(*r["fit"][0]), _seconds(*r["fit"][1]),
+                    _seconds(*r["mean"], unit=1e3, digits=1), _seconds(*r["var"], unit=1e3, digits=1),
+                    f"{r['gflops']:.1f}", f"{r['peak_mib']:.0f}", f"{r['jitter']:.0e}" if r["jitter"] else "0",
+                ])
+                print(f"  {task} S={seeds} {mode}: {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+    print_table(
+        ["task", "obs+act→out", "S", "mode", "fit 1 s", "fit 2 s", f"mean ms (B={PLAN_BATCH})",
+         f"var ms (B={EXPLORE_BATCH})", "GF/s", "peak MiB", "jitter"],
+        rows,
+        title=title,
+    )
+
+
+if __name__ == "__main__":
+    main()
