@@ -238,3 +238,51 @@ def test_missing_pybullet_says_how_to_install_and_mujoco_still_works(monkeypatch
         make_sim(task, 1, "pybullet")
     assert 'pip install "mbrl-mujoco[pybullet]"' in str(info.value) == INSTALL_HINT
     assert np.isfinite(make_sim(task, 1, "mujoco").reset(_rngs(0))).all()
+
+
+# ------------------------------------------------------------------------------------------ end to end on the CLI
+
+_TINY_RUN = [
+    "--env", "inverted_pendulum", "--profile", "quick", "--n-seeds", "2", "--no-progress",
+    "--set", "episodes=2", "--set", "planner.n_sequences=30", "--set", "planner.horizon=5",
+    "--set", "model.train.max_epochs=2", "--set", "eval_horizon=5", "--threads", "1",
+]  # fmt: skip
+
+
+def _run(store, model: str, backend: str) -> None:
+    from mbrl_mujoco.cli import main
+
+    assert main(["run", "--model", model, "--backend", backend, "--results", str(store), *_TINY_RUN]) == 0
+
+
+def _table_cells(store, capsys, *extra: str) -> list[dict]:
+    import json
+
+    from mbrl_mujoco.cli import main
+
+    capsys.readouterr()
+    assert main(["table", "--results", str(store), "--format", "json", *extra]) == 0
+    return json.loads(capsys.readouterr().out)["cells"]
+
+
+def test_run_on_pybullet_is_stored_apart_from_mujoco(tmp_path, capsys):
+    """`run --backend pybullet` end to end (one model), beside the same cell on MuJoCo: the store keeps two runs
+    and the table two cells, one per backend, and `--backend` selects one."""
+    store = tmp_path / "results.db"
+    _run(store, "det_nn", "pybullet")
+    _run(store, "det_nn", "mujoco")
+    cells = _table_cells(store, capsys)
+    assert sorted(c["backend"] for c in cells) == ["mujoco", "pybullet"]
+    assert {c["model"] for c in cells} == {"det_nn"} and all(c["count"] == 4 for c in cells)
+    assert [c["backend"] for c in _table_cells(store, capsys, "--backend", "pybullet")] == ["pybullet"]
+
+
+def test_run_on_pybullet_works_for_every_model(tmp_path, capsys):
+    from mbrl_mujoco.models import MODEL_NAMES
+
+    store = tmp_path / "results.db"
+    for model in MODEL_NAMES:
+        _run(store, model, "pybullet")
+    cells = _table_cells(store, capsys, "--backend", "pybullet")
+    assert sorted(c["model"] for c in cells) == sorted(MODEL_NAMES)
+    assert all(np.isfinite(c["mean"]) and c["count"] == 4 for c in cells)
