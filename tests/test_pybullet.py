@@ -286,3 +286,12 @@ def test_run_on_pybullet_works_for_every_model(tmp_path, capsys):
     cells = _table_cells(store, capsys, "--backend", "pybullet")
     assert sorted(c["model"] for c in cells) == sorted(MODEL_NAMES)
     assert all(np.isfinite(c["mean"]) and c["count"] == 4 for c in cells)
+
+
+def test_run_without_pybullet_fails_with_the_install_command(monkeypatch, capsys):
+    from mbrl_mujoco.cli import main
+
+    monkeypatch.setitem(sys.modules, "pybullet", None)
+    assert main(["run", "--model", "det_nn", "--backend", "pybullet", "--no-store", *_TINY_RUN]) != 0
+    captured = capsys.readouterr()
+    assert 'pip install "mbrl-mujoco[pybullet]"' in captured.out + captured.err
