@@ -93,8 +93,9 @@ class ConcreteDropoutNN(NeuralModel):
         shift = logit_p[:, layer].view(-1, 1, 1)
         if torch.is_grad_enabled():
             return h * torch.sigmoid(-(torch.logit(noise, eps=self.EPS) + shift) / self.TEMPERATURE)
-        # Prediction: the same formula in place, since these tensors are the largest of the pass.
-        keep = noise.logit_(eps=self.EPS).add_(shift).mul_(-1 / self.TEMPERATURE).sigmoid_()
+        # Prediction: the same formula in place, as few passes as possible over the largest tensors of the pass.
+        torch.logit(noise, eps=self.EPS, out=noise)
+        keep = torch.add(shift / -self.TEMPERATURE, noise, alpha=-1 / self.TEMPERATURE, out=noise).sigmoid_()
         return h.mul_(keep) if in_place else h * keep
 
     def regularizer(self) -> torch.Tensor:

@@ -161,12 +161,15 @@ class _MaskedAdam:
         self.t += 1
         b1, b2 = _ADAM_BETAS
         step_size = self.lr * math.sqrt(1 - b2**self.t) / (1 - b1**self.t)
-        all_active = bool(active.all())
-        for p, g, m, v in zip(self.params, grads, self.m, self.v):
-            m.lerp_(g, 1 - b1)
-            v.mul_(b2).addcmul_(g, g, value=1 - b2)
-            update = m / v.sqrt().add_(_ADAM_EPS)
-            if not all_active:
-                # where, not a product: a stopped member's gradient may be non-finite, and 0 · nan is nan.
-                update = torch.where(active.view(-1, *([1] * (p.dim() - 1))), update, 0.0)
-            p.sub_(update, alpha=step_size)
+        # Multi-tensor (_foreach) ops, as torch.optim's Adam uses: one call per step for all parameters, which is
+        # what matters for the small networks, where per-op overhead dominates.
+        torch._foreach_lerp_(self.m, grads, 1 - b1)
+        torch._foreach_mul_(self.v, b2)
+        torch._foreach_addcmul_(self.v, grads, grads, value=1 - b2)
+        denom = torch._foreach_sqrt(self.v)
+        torch._foreach_add_(denom, _ADAM_EPS)
+        update = torch._foreach_div(self.m, denom)
+        if not bool(active.all()):
+            # where, not a product: a stopped member's gradient may be non-finite, and 0 · nan is nan.
+            update = [torch.where(active.view(-1, *([1] * (u.dim() - 1))), u, 0.0) for u in update]
+        torch._foreach_add_(self.params, update, alpha=-step_size)
