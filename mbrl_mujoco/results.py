@@ -16,6 +16,7 @@ Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA applica
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -111,6 +112,7 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON-serialisable in a run configuration: {type(value).__name__}")
 
 
+@functools.lru_cache(maxsize=1)
 def package_versions() -> dict[str, str | None]:
     """Installed versions of the packages a result depends on (None where a package is absent)."""
     versions: dict[str, str | None] = {}
@@ -122,6 +124,7 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+@functools.lru_cache(maxsize=1)
 def git_revision() -> str | None:
     """The source tree's git commit (with '+dirty' when it has uncommitted changes), or None outside a checkout."""
     root = Path(__file__).resolve().parent.parent
@@ -620,7 +623,8 @@ def seed_statistics(returns: np.ndarray) -> tuple[float, float, float, float]:
         from scipy.stats import bootstrap
 
         ci = bootstrap((per_seed,), np.mean, confidence_level=0.95, n_resamples=BOOTSTRAP_RESAMPLES,
-                       method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED)).confidence_interval
+                       method="percentile", vectorized=True,
+                       rng=np.random.default_rng(BOOTSTRAP_SEED)).confidence_interval
         low, high = float(ci.low), float(ci.high)
     return se, low, high, std
 

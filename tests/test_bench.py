@@ -333,3 +333,31 @@ def test_a_live_writer_blocks_a_second_bench(tmp_path):
     finally:
         other.kill()
         other.wait()
+
+
+# -- Ray ---------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_ray_executor_gives_the_local_table(tmp_path):
+    """The real loop on a tiny grid: a local Ray cluster of 2 CPUs started here, against the local process pool."""
+    ray = pytest.importorskip("ray")
+    grid_args = dict(envs="pendulum", models="det_nn,gp", episodes=3)
+    local, remote = tmp_path / "local.db", tmp_path / "ray.db"
+    assert cli_main(bench_args(local, "--workers", "2", "--threads", "1", **grid_args)) == 0
+    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    try:
+        assert cli_main(bench_args(remote, "--executor", "ray", "--threads", "1", **grid_args)) == 0
+    finally:
+        ray.shutdown()
+    assert episodes_of(local) == episodes_of(remote)
+    tables = [_table_text(db).split("### Compute time")[0] for db in (local, remote)]
+    assert "Gaussian Process" in tables[0] and tables[0] == tables[1]
+
+
+def test_ray_missing_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed
+    db = tmp_path / "r.db"
+    assert cli_main(bench_args(db, "--executor", "ray", "--cell-runner", "test_bench:fake_runner")) == 2
+    assert "pip install 'mbrl-mujoco[ray]'" in capsys.readouterr().err
+    assert not db.exists()

@@ -1,0 +1,55 @@
+"""`mbrl-mujoco plot`: learning curves (the paper's Figure 1) and compute-time bars from a results store."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+HELP = "plot learning curves (one PNG per task and a grid of all) and compute-time bars from a results store"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--results", default="runs/results.db", help="results store (default: runs/results.db)")
+    parser.add_argument("--env", default=None, help="only this task (default: every task in the store)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="folder for the figures (created if missing)")
+    parser.add_argument("--profile", default="all", help="only runs of this profile (default: all)")
+    parser.add_argument("--backend", default="all", help="only runs of this backend (default: all)")
+    parser.add_argument("--formats", default="png", help="comma-separated figure formats: png, svg (default: png)")
+
+
+def main(args: argparse.Namespace) -> int:
+    from mbrl_mujoco.commands.bench import parse_names
+    from mbrl_mujoco.commands.table import no_finished_runs
+    from mbrl_mujoco.results import ResultsStore, StoreError, summarize
+    from mbrl_mujoco.tasks import TASK_NAMES
+    from mbrl_mujoco.viz.plots import FIGURE_FORMATS, write_figures
+    from mbrl_mujoco.viz.tables import group_cells
+
+    profile = None if args.profile == "all" else args.profile
+    backend = None if args.backend == "all" else args.backend
+    try:
+        formats = parse_names(args.formats, FIGURE_FORMATS, "figure format")
+        if args.env is not None and args.env not in TASK_NAMES:
+            raise ValueError(f"unknown task {args.env!r}; valid tasks: {', '.join(TASK_NAMES)}")
+        with ResultsStore(args.results, readonly=True) as store:
+            cells = [c for c in summarize(store, profile=profile, backend=backend) if args.env in (None, c.env)]
+            if not cells:
+                raise StoreError(no_finished_runs(store, profile, backend)
+                                 + (f" (looked for task {args.env})" if args.env else ""))
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK):
+            raise StoreError(f"cannot write figures: folder {out} is not writable")
+    except (ValueError, StoreError) as err:
+        print(f"mbrl-mujoco plot: error: {err}", file=sys.stderr)
+        return 2
+    groups = group_cells(cells)
+    written = []
+    for (group_profile, group_backend), group in groups.items():
+        prefix = f"{group_profile}_{group_backend}_" if len(groups) > 1 else ""
+        written += write_figures(group, out, formats=formats, prefix=prefix)
+    for path in written:
+        print(path)
+    return 0

@@ -1,0 +1,157 @@
+"""Figures from the results store: learning curves as in the paper's Figure 1 and compute-time bars (matplotlib, Agg).
+
+Input is `mbrl_mujoco.results.summarize`'s list of CellSummary. Every figure gives a model the same colour.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no display; set before pyplot is imported
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+from mbrl_mujoco.results import CellSummary  # noqa: E402
+from mbrl_mujoco.viz.tables import model_label, task_label  # noqa: E402
+
+# Okabe-Ito colours (distinguishable with the common colour-vision deficiencies); the oracle in black, dashed.
+MODEL_STYLES = {
+    "det_nn": {"color": "#E69F00"},
+    "det_ensemble": {"color": "#56B4E9"},
+    "concrete_dropout": {"color": "#009E73"},
+    "anchored_ensemble": {"color": "#CC79A7"},
+    "gp": {"color": "#0072B2"},
+    "oracle": {"color": "#333333", "linestyle": "--"},
+}
+_FALLBACK = ["#D55E00", "#F0E442", "#999999", "#882255", "#44AA99"]
+FIGURE_FORMATS = ("png", "svg")
+
+STYLE = {
+    "font.size": 9,
+    "axes.titlesize": 10,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.5,
+    "savefig.dpi": 200,
+    "savefig.bbox": "tight",
+}
+
+
+def model_style(model: str, models: Sequence[str] = ()) -> dict:
+    """Line style of `model`; unknown models get fallback colours in the order of `models`."""
+    if model in MODEL_STYLES:
+        return dict(MODEL_STYLES[model])
+    extra = [m for m in models if m not in MODEL_STYLES]
+    return {"color": _FALLBACK[extra.index(model) % len(_FALLBACK)] if model in extra else "#777777"}
+
+
+def plot_curves(ax, cells: Sequence[CellSummary], env: str, models: Sequence[str]) -> None:
+    """Seed-mean return per episode with a ±1 standard deviation band over seeds; no smoothing."""
+    for model in models:
+        cell = next((c for c in cells if c.env == env and c.model == model), None)
+        if cell is None:
+            continue
+        style = model_style(model, models)
+        episodes = np.arange(1, cell.n_episodes + 1)
+        ax.plot(episodes, cell.curve_mean, label=model_label(model), linewidth=1.4, **style)
+        if cell.n_seeds > 1:
+            ax.fill_between(episodes, cell.curve_mean - cell.curve_std, cell.curve_mean + cell.curve_std,
+                            color=style["color"], alpha=0.15 if model != "oracle" else 0.08, linewidth=0)
+    n_seeds = sorted({c.n_seeds for c in cells if c.env == env})
+    ax.set_title(task_label(env))
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.margins(x=0.01)
+    return n_seeds
+
+
+def _caption_seeds(cells: Sequence[CellSummary]) -> str:
+    seeds = sorted({c.n_seeds for c in cells})
+    return f"mean ± 1 s.d. over {'/'.join(map(str, seeds))} seed{'s' if seeds != [1] else ''}"
+
+
+def figure_curves(cells: Sequence[CellSummary], env: str, models: Sequence[str]):
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(figsize=(4.6, 3.3), layout="constrained")
+        plot_curves(ax, cells, env, models)
+        ax.legend(loc="best", frameon=False, title=_caption_seeds([c for c in cells if c.env == env]),
+                  title_fontsize=7)
+    return fig
+
+
+def figure_grid(cells: Sequence[CellSummary], envs: Sequence[str], models: Sequence[str]):
+    """All tasks side by side (up to three per row) with one legend for the figure."""
+    columns = min(3, len(envs))
+    rows = math.ceil(len(envs) / columns)
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(rows, columns, figsize=(3.6 * columns, 2.8 * rows + 0.5), layout="constrained",
+                                 squeeze=False)
+        for ax, env in zip(axes.flat, envs):
+            plot_curves(ax, cells, env, models)
+        for ax in list(axes.flat)[len(envs):]:
+            ax.set_visible(False)
+        for ax in axes[:, 1:].flat:
+            ax.set_ylabel("")
+        handles, labels = [], []
+        for ax in axes.flat:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                if lab not in labels:
+                    handles.append(h)
+                    labels.append(lab)
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6), frameon=False)
+        fig.suptitle(f"Learning curves ({_caption_seeds(cells)}, no smoothing; episode 1 is random)", fontsize=10)
+    return fig
+
+
+def figure_compute(cells: Sequence[CellSummary], envs: Sequence[str], models: Sequence[str]):
+    """Wall-clock seconds per episode (all seeds of a cell together), grouped by task, log scale."""
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(figsize=(max(4.6, 1.25 * len(envs) + 1.5), 3.3), layout="constrained")
+        width = 0.8 / max(1, len(models))
+        for i, model in enumerate(models):
+            heights = [next((c.wall_per_episode for c in cells if c.env == env and c.model == model), np.nan)
+                       for env in envs]
+            x = np.arange(len(envs)) + (i - (len(models) - 1) / 2) * width
+            style = model_style(model, models)
+            ax.bar(x, heights, width=width * 0.92, color=style["color"], label=model_label(model), linewidth=0)
+        ax.set_yscale("log")
+        ax.set_xticks(np.arange(len(envs)), [task_label(e) for e in envs], rotation=20 if len(envs) > 3 else 0,
+                      ha="right" if len(envs) > 3 else "center")
+        ax.set_ylabel("wall-clock per episode [s]")
+        ax.set_title("Compute time (all seeds of a cell in lockstep)")
+        ax.grid(axis="x", visible=False)
+        ax.legend(loc="upper left", frameon=False, ncols=min(3, len(models)))
+        ax.set_ylim(top=ax.get_ylim()[1] * 4)  # room for the legend above the tallest bar
+    return fig
+
+
+def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[str] = ("png",),
+                  prefix: str = "") -> list[Path]:
+    """Per-task learning curves, the all-task grid and the compute bars of one (profile, backend) group."""
+    envs = list(dict.fromkeys(c.env for c in cells))
+    models = list(dict.fromkeys(c.model for c in cells))
+    written = []
+    figures = [(f"curves_{env}", figure_curves(cells, env, models)) for env in envs]
+    if len(envs) > 1:
+        figures.append(("curves_all", figure_grid(cells, envs, models)))
+    figures.append(("compute_time", figure_compute(cells, envs, models)))
+    for name, fig in figures:
+        for fmt in formats:
+            path = out / f"{prefix}{name}.{fmt}"
+            with plt.rc_context(STYLE):  # savefig reads dpi and bbox from the rc in force when it runs
+                fig.savefig(path, metadata={"Software": "mbrl-mujoco"} if fmt == "png" else None)
+            written.append(path)
+        plt.close(fig)
+    return written
