@@ -3,9 +3,10 @@ left to do, and two executors (a local process pool, Ray) whose workers send epi
 which alone writes the results store.
 
 Resume: a cell whose latest run with the same configuration hash is `done` is skipped. A `running` run left by a
-killed driver, and a `failed` run, are deleted with their episodes and the cell is run again from episode 0 (a
-restart: the loop's model weights, replay buffers and random streams are not checkpointed, so continuing exactly
-is not possible). `force` redoes every cell.
+killed driver, and a `failed` run, are deleted with their episodes when the cell starts again, in the transaction
+that creates its new run, and the cell is run again from episode 0 (a restart: the loop's model weights, replay
+buffers and random streams are not checkpointed, so continuing exactly is not possible). `force` redoes every cell
+the same way.
 """
 
 from __future__ import annotations
@@ -61,11 +62,17 @@ class Cell:
 
 @dataclass(frozen=True)
 class Schedule:
-    """What a store says about a grid: cells to run, cells already done, and stale runs to delete first."""
+    """What a store says about a grid: cells to run, cells already done, and the stale runs of each.
+
+    `replaces[i]` are the run ids that cell `to_run[i]` replaces; they are deleted in the same transaction that
+    creates its new run, so a grid that stops before a cell starts leaves that cell's old runs as they were.
+    `leftovers` are unfinished runs of cells that are done anyway (superseded attempts), deleted at once.
+    """
 
     to_run: list[Cell]
     done: list[Cell]
-    stale: list[RunRecord]
+    replaces: list[list[int]]
+    leftovers: list[int]
 
 
 def schedule(store: ResultsStore, cells: Sequence[Cell], *, force: bool = False) -> Schedule:
@@ -74,7 +81,7 @@ def schedule(store: ResultsStore, cells: Sequence[Cell], *, force: bool = False)
     A stale run is one of the same cell and hash that is `running` (left by a killed process), `failed`, or, with
     `force`, `done`. Raises StoreError when a run of these cells is still being written by a live process here.
     """
-    to_run, done, stale = [], [], []
+    to_run, done, replaces, leftovers = [], [], [], []
     for cell in cells:
         runs = store.runs(config_hash=cell.config_hash, **cell.key)
         for run in runs:
@@ -86,11 +93,11 @@ def schedule(store: ResultsStore, cells: Sequence[Cell], *, force: bool = False)
         finished = [run for run in runs if run.status == "done"]
         if finished and not force:
             done.append(cell)
-            stale.extend(run for run in runs if run.status != "done")
+            leftovers.extend(run.id for run in runs if run.status != "done")
         else:
             to_run.append(cell)
-            stale.extend(runs)
-    return Schedule(to_run=to_run, done=done, stale=stale)
+            replaces.append([run.id for run in runs])
+    return Schedule(to_run=to_run, done=done, replaces=replaces, leftovers=leftovers)
 
 
 def _is_alive_elsewhere(run: RunRecord) -> bool:
@@ -366,23 +373,30 @@ class RayExecutor:
     """
 
     def __init__(self, address: str | None, threads: int = 1, num_cpus: int | None = None):
-        self.address = address
+        """Connects to (or starts) Ray at once, so that a wrong address fails before any work; `close` leaves it."""
         self.threads = threads
-        self.num_cpus = num_cpus
-        self.ray = import_ray()
+        self.ray = ray = import_ray()
+        self.started_here = False
+        if not ray.is_initialized():
+            try:
+                if address:
+                    ray.init(address=address, log_to_driver=False)
+                else:
+                    ray.init(num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
+                             log_to_driver=False)
+            except Exception as err:  # noqa: BLE001  Ray raises several kinds; all mean "no cluster"
+                where = f"the Ray cluster at {address}" if address else "a local Ray head"
+                raise RuntimeError(f"cannot start or reach {where}: {type(err).__name__}: {err}") from err
+            self.started_here = True
+
+    def close(self) -> None:
+        """Shut down the Ray head this executor started (one it joined, or found running, stays up)."""
+        if self.started_here:
+            self.ray.shutdown()
+            self.started_here = False
 
     def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
         ray = self.ray
-        started_here = False
-        if not ray.is_initialized():
-            if self.address:
-                ray.init(address=self.address, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(
-                    num_cpus=self.num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
-                    log_to_driver=False,
-                )
-            started_here = True
         from ray.util.queue import Empty, Queue
 
         messages = Queue(actor_options={"num_cpus": 0})
@@ -426,8 +440,6 @@ class RayExecutor:
             for ref in refs:
                 ray.cancel(ref, force=True)
             ray.kill(messages.actor)
-            if started_here:
-                ray.shutdown()
 
 
 def _ray_worker(index: int, cell: Cell, runner: CellRunner, messages, threads: int) -> None:
@@ -463,9 +475,11 @@ class CellOutcome:
 class Driver:
     """Receives worker messages and writes them to the store (the only writer), tracking progress."""
 
-    def __init__(self, store: ResultsStore, cells: Sequence[Cell], progress: Any | None = None):
+    def __init__(self, store: ResultsStore, cells: Sequence[Cell], progress: Any | None = None,
+                 replaces: Sequence[Sequence[int]] | None = None):
         self.store = store
         self.cells = list(cells)
+        self.replaces = [list(r) for r in replaces] if replaces is not None else [[] for _ in self.cells]
         self.progress = progress
         self.writers: dict[int, StoreWriter] = {}
         self.outcomes = {i: CellOutcome(cell, "interrupted") for i, cell in enumerate(self.cells)}
@@ -476,7 +490,8 @@ class Driver:
         outcome = self.outcomes[index]
         if message.kind == "start":
             writer = StoreWriter(
-                self.store, cell.config_dict, cell.seeds, cell=cell.key, config_hash=cell.config_hash, device=cell.device
+                self.store, cell.config_dict, cell.seeds, cell=cell.key, config_hash=cell.config_hash,
+                device=cell.device, replaces=self.replaces[index],
             )
             writer.on_run_start()
             self.writers[index] = writer
@@ -512,9 +527,9 @@ def run_grid(
 ) -> list[CellOutcome]:
     """Run what `store` says is left of `cells` on `executor`; returns one outcome per cell (skipped ones too)."""
     plan = schedule(store, cells, force=force)
-    store.delete_runs(run.id for run in plan.stale)
+    store.delete_runs(plan.leftovers)
     progress = progress_factory(plan) if progress_factory else None
-    driver = Driver(store, plan.to_run, progress)
+    driver = Driver(store, plan.to_run, progress, plan.replaces)
     try:
         if plan.to_run:
             executor.run(plan.to_run, runner, driver.report)

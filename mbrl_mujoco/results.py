@@ -297,14 +297,21 @@ class ResultsStore:
         seeds: Iterable[int],
         config_hash: str | None = None,
         device: str | None = None,
+        replaces: Iterable[int] = (),
     ) -> int:
-        """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS."""
+        """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS.
+
+        `replaces`: ids of runs (an interrupted or failed attempt of the same cell) deleted, with their episodes,
+        in the same transaction."""
         conn = self._writable()
         missing = [key for key in CELL_KEYS if not cell.get(key)]
         if missing:
             raise ValueError(f"a run needs its cell keys {', '.join(CELL_KEYS)}; missing: {', '.join(missing)}")
         seeds = [int(s) for s in seeds]
+        replaced = [(int(i),) for i in replaces]
         with conn:
+            conn.executemany("DELETE FROM episodes WHERE run_id = ?", replaced)
+            conn.executemany("DELETE FROM runs WHERE id = ?", replaced)
             cur = conn.execute(
                 "INSERT INTO runs (env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds,"
                 " versions_json, git_rev, device, host, pid, status, started_at)"
@@ -491,7 +498,8 @@ class StoreWriter(BaseObserver):
     `on_run_start` creates the run row (status running), `on_episode` commits one episode of all seeds in one
     transaction, `on_run_end` sets done, or failed with the error text. An episode's wall-clock is the event's
     `timing["wall"]` when the loop (or a worker) measured it, else the time since the previous event here.
-    `cell` overrides the cell keys read from the configuration; `config_hash` overrides `hash_config(config)`.
+    `cell` overrides the cell keys read from the configuration; `config_hash` overrides `hash_config(config)`;
+    `replaces` are run ids deleted when this run starts (see `ResultsStore.start_run`).
     """
 
     def __init__(
@@ -503,8 +511,10 @@ class StoreWriter(BaseObserver):
         cell: dict[str, str] | None = None,
         config_hash: str | None = None,
         device: str | None = None,
+        replaces: Iterable[int] = (),
     ):
         self.store = store
+        self.replaces = list(replaces)
         self.config = config
         self.seeds = [int(s) for s in seeds]
         self.cell = cell or cell_of(config)
@@ -517,7 +527,8 @@ class StoreWriter(BaseObserver):
         # The loop passes its own view of config and seeds; the ones given at construction are authoritative,
         # since they are what the grid hashed to decide what is done.
         self.run_id = self.store.start_run(
-            cell=self.cell, config=self.config, seeds=self.seeds, config_hash=self.config_hash, device=self.device
+            cell=self.cell, config=self.config, seeds=self.seeds, config_hash=self.config_hash, device=self.device,
+            replaces=self.replaces,
         )
         self._last = time.perf_counter()
 

@@ -361,3 +361,26 @@ def test_ray_missing_is_a_clear_error(tmp_path, capsys, monkeypatch):
     assert cli_main(bench_args(db, "--executor", "ray", "--cell-runner", "test_bench:fake_runner")) == 2
     assert "pip install 'mbrl-mujoco[ray]'" in capsys.readouterr().err
     assert not db.exists()
+
+
+def test_an_old_attempt_is_replaced_only_when_its_cell_starts_again(tmp_path):
+    db = tmp_path / "r.db"
+    cells = _cells(["pendulum", "reacher"], ["det_nn"])
+    with ResultsStore(db) as store:
+        old = store.start_run(cell=cells[0].key, config=cells[0].config_dict, seeds=cells[0].seeds,
+                              config_hash=cells[0].config_hash)
+        store.add_episode(old, list(cells[0].seeds), EpisodeEvent(0, np.zeros(2)))
+        store.finish_run(old, error="FloatingPointError: diverged")
+        plan = grid.schedule(store, cells)
+        assert plan.to_run == cells and plan.replaces == [[old], []]
+
+        class Stops:  # the grid is interrupted before the failed cell starts
+            def run(self, cells, runner, report):
+                raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            grid.run_grid(store, cells, Stops(), runner=fake_runner)
+        assert [r.id for r in store.runs()] == [old] and store.episode_count(old) == 2
+        outcomes = grid.run_grid(store, cells, grid.InlineExecutor(1), runner=fake_runner)
+        assert [o.status for o in outcomes] == ["done", "done"]
+        assert old not in [r.id for r in store.runs()] and store.episode_count(old) == 0

@@ -116,7 +116,11 @@ def main(args: argparse.Namespace) -> int:
 
     with store:
         if args.executor == "ray":
-            executor = grid.RayExecutor(args.ray_address, threads=args.threads or 1)
+            try:
+                executor = grid.RayExecutor(args.ray_address, threads=args.threads or 1)
+            except RuntimeError as err:
+                print(f"mbrl-mujoco bench: error: {err}", file=sys.stderr)
+                return 2
         elif args.workers == 0:
             executor = grid.InlineExecutor(args.threads or grid.available_cores())
         else:
@@ -132,6 +136,8 @@ def main(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             print("\ninterrupted: finished episodes are stored; run the same command again to resume", file=sys.stderr)
             return 130
+        finally:
+            getattr(executor, "close", lambda: None)()
     print_summary(outcomes, store.path)
     return 1 if any(outcome.status != "done" and outcome.status != "skipped" for outcome in outcomes) else 0
 
