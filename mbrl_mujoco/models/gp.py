@@ -165,13 +165,12 @@ class GaussianProcess(DynamicsModel):
         weight = math.sqrt(5.0) / self.lengthscale  # (S × out × in): x̃ = x · √5 / ℓ, so r = ‖x̃ − z̃‖
         z = (xn[:, None] * weight[:, :, None]).flatten(0, 1)  # (G × N × in)
         signal, noise = self.signal_variance.flatten(), self.noise_variance.flatten()
-        chol, jitter = _factorise(z, signal, noise)
+        y_flat = yn.transpose(1, 2).reshape(n_seeds * out, n, 1)  # (G × N × 1)
+        chol, alpha, jitter = _factorise(z, y_flat, signal, noise)
         self.jitter = jitter.view(n_seeds, out)
         if (jitter > 0).any():
             bad = [(int(s), int(o)) for s, o in (self.jitter > 0).nonzero()]
             warnings.warn(f"GP kernel matrices needed diagonal jitter (seed, output): {bad}; see model.jitter")
-        y_flat = yn.transpose(1, 2).reshape(n_seeds * out, n, 1)  # (G × N × 1)
-        alpha = torch.cholesky_solve(y_flat, chol)
         nll = _nll_per_point(y_flat, alpha, chol).view(n_seeds, out)
 
         # α in the data's units with σ_f² folded in: mean = y_shift + Σ_n c(x, z_n) α'_n, c the unit-variance kernel.
@@ -354,18 +353,23 @@ def _cholesky_with_jitter(k: torch.Tensor, signal: torch.Tensor) -> tuple[torch.
     return chol, jitter
 
 
-def _factorise(z: torch.Tensor, signal: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Cholesky factors `(G × N × N)` of K = σ_f² C(z, z) + σ_n² I for scaled inputs `z (G × N × d)`, built a few
-    GPs at a time so that the peak is the factors plus one block of kernel matrices; and the jitter `(G,)`."""
+def _factorise(
+    z: torch.Tensor, y: torch.Tensor, signal: torch.Tensor, noise: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Cholesky factors L `(G × N × N)` of K = σ_f² C(z, z) + σ_n² I for scaled inputs `z (G × N × d)`, α = K⁻¹y
+    `(G × N × 1)` for `y (G × N × 1)`, and the jitter `(G,)` each GP needed. Built a few GPs at a time, solves
+    included (LAPACK gets a column-major copy of its factor), so that the peak is the factors plus one block."""
     g, n = z.shape[0], z.shape[1]
     chol = torch.empty(g, n, n, device=z.device, dtype=torch.float64)
+    alpha = torch.empty(g, n, 1, device=z.device, dtype=torch.float64)
     jitter = torch.zeros(g, device=z.device, dtype=torch.float64)
     for block in _blocks(g, n * n, _FIT_BLOCK_ELEMENTS):
         k = _matern52(_sq_dist(z[block], z[block])).mul_(signal[block, None, None])
         k.diagonal(dim1=-2, dim2=-1).add_(noise[block, None])
         chol[block], jitter[block] = _cholesky_with_jitter(k, signal[block])
         del k
-    return chol, jitter
+        alpha[block] = torch.cholesky_solve(y[block], chol[block])
+    return chol, alpha, jitter
 
 
 def _nll_per_point(y: torch.Tensor, alpha: torch.Tensor, chol: torch.Tensor) -> torch.Tensor:
