@@ -21,9 +21,9 @@ Two settings (`config.gp_mode`):
   per-dimension standardisation.
 - "fitted": type-II maximum likelihood per output dimension of ℓ, σ_f² and the noise variance (all through logs;
   noise ≥ 1e-6), inputs and targets standardised per dimension. Each fit runs `config.gp_fit_iters` Adam steps
-  (lr 0.05) with analytic gradients, warm-started from the previous fit's hyperparameters, on a random subset of
-  at most `fit_points` training points per seed (an exact marginal-likelihood step over all 2000 points of
-  half_cheetah takes seconds per seed even analytically; the posterior then uses every point).
+  (lr 0.05, moments restarted) with analytic gradients, warm-started from the previous fit's hyperparameters, on
+  a random subset of at most `fit_points` training points per seed (an exact marginal-likelihood step over all
+  2000 points of half_cheetah takes seconds per seed even analytically; the posterior then uses every point).
 
 Precision: kernel matrices, their Cholesky factors and α are float64 whatever the model's dtype (with noise 1e-3
 the kernel matrix's condition number reaches ~10⁶, too close to float32's 1e-7 resolution). At prediction the
@@ -152,8 +152,8 @@ class GaussianProcess(DynamicsModel):
         else:
             x_scaler, y_scaler = _global_scalar(x), _global_scalar(y)
         xn, yn = x_scaler.encode(x), y_scaler.encode(y)
-        # Distances are translation invariant; centring keeps ‖x̃‖² small so that the matmul form of the squared
-        # distance loses little to cancellation in float32.
+        # Distances are translation invariant; centring keeps ‖x̃‖² small, so that the matmul form of the squared
+        # distance, ‖x‖² + ‖z‖² − 2x·z, loses little to cancellation.
         centre = xn.mean(dim=1, keepdim=True)
         xn = xn - centre
 
@@ -176,15 +176,15 @@ class GaussianProcess(DynamicsModel):
         # α in the data's units with σ_f² folded in: mean = y_shift + Σ_n c(x, z_n) α'_n, c the unit-variance kernel.
         alpha_out = alpha.squeeze(-1) * (signal * y_scaler.std.squeeze(1).flatten())[:, None]
         self._posterior = {
-            "z_aug": _augment_train(z),                                                     # (G × in+2 × N)
-            "alpha": alpha_out.to(self.dtype).unsqueeze(-1),                               # (G × N × 1)
-            "chol": chol,                                                                   # (G × N × N) float64
-            "query_shift": (x_scaler.mean + x_scaler.std * centre)[:, None],  # (S × 1 × 1 × in)
-            "query_weight": (weight / x_scaler.std)[:, :, None],              # (S × out × 1 × in)
-            "y_shift": y_scaler.mean.to(self.dtype),                                        # (S × 1 × out)
-            "y_var_scale": y_scaler.std.square().squeeze(1),                                # (S × out) float64
-            "signal": signal.view(n_seeds, out),
-            "noise": noise.view(n_seeds, out),
+            "z_aug": _augment_train(z),                                       # (G × in+2 × N) float64
+            "alpha": alpha_out.to(self.dtype).unsqueeze(-1),                 # (G × N × 1)
+            "chol": chol,                                                     # (G × N × N) float64
+            "query_shift": (x_scaler.mean + x_scaler.std * centre)[:, None],  # (S × 1 × 1 × in) float64
+            "query_weight": (weight / x_scaler.std)[:, :, None],              # (S × out × 1 × in) float64
+            "y_shift": y_scaler.mean.to(self.dtype),                          # (S × 1 × out)
+            "y_var_scale": y_scaler.std.square().squeeze(1),                  # (S × out) float64
+            "signal": signal.view(n_seeds, out),                              # (S × out) float64
+            "noise": noise.view(n_seeds, out),                                # (S × out) float64
         }
         return FitReport(
             epochs=np.full(n_seeds, steps),
