@@ -378,6 +378,8 @@ class RayExecutor:
         self.ray = ray = import_ray()
         self.started_here = False
         if not ray.is_initialized():
+            if address and address != "auto":
+                _check_reachable(address)
             try:
                 if address:
                     ray.init(address=address, log_to_driver=False)
@@ -440,6 +442,18 @@ class RayExecutor:
             for ref in refs:
                 ray.cancel(ref, force=True)
             ray.kill(messages.actor)
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on a Ray address nobody listens on (Ray itself waits minutes for its GCS before giving up)."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise RuntimeError(f"--ray-address {address!r} is not 'auto', host:port or ray://host:port")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise RuntimeError(f"cannot reach the Ray cluster at {address}: {err}; is its head running "
+                           f"(`ray start --head`)?") from err
 
 
 def _ray_worker(index: int, cell: Cell, runner: CellRunner, messages, threads: int) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -384,3 +385,19 @@ def test_an_old_attempt_is_replaced_only_when_its_cell_starts_again(tmp_path):
         outcomes = grid.run_grid(store, cells, grid.InlineExecutor(1), runner=fake_runner)
         assert [o.status for o in outcomes] == ["done", "done"]
         assert old not in [r.id for r in store.runs()] and store.episode_count(old) == 0
+
+
+def test_unreachable_ray_address_fails_before_any_work(tmp_path, capsys):
+    pytest.importorskip("ray")
+    db = tmp_path / "r.db"
+    with socket.socket() as sock:  # a port that nobody listens on
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    argv = bench_args(db, "--executor", "ray", "--ray-address", f"127.0.0.1:{port}", "--cell-runner",
+                      "test_bench:fake_runner")
+    assert cli_main(argv) == 2
+    assert f"cannot reach the Ray cluster at 127.0.0.1:{port}" in capsys.readouterr().err
+    with ResultsStore(db, readonly=True) as store:
+        assert store.runs() == []
+    assert cli_main(argv[:-4] + ["--ray-address", "nonsense", "--cell-runner", "test_bench:fake_runner"]) == 2
+    assert "is not 'auto', host:port" in capsys.readouterr().err
