@@ -96,6 +96,8 @@ class RunConfig:
     """Keyword options of the task's constructor, e.g. {'height_mode': 'relative'} for the hopper."""
     eval_horizon: int = 20
     """Open-loop horizon of the per-episode multi-step prediction error."""
+    episode_steps: int | None = None
+    """Control steps per episode; None is the task's horizon (the paper's Table 2). Episodes never end early."""
 
     def __post_init__(self):
         if self.episodes < 1:
@@ -114,6 +116,8 @@ class RunConfig:
             raise ValueError(f"device must be resolved to 'cpu' or 'cuda', got {self.device!r}")
         if self.eval_horizon < 1:
             raise ValueError(f"eval_horizon must be at least 1, got {self.eval_horizon}")
+        if self.episode_steps is not None and self.episode_steps < 1:
+            raise ValueError(f"episode_steps must be at least 1 (or none for the task's horizon), got {self.episode_steps}")
 
     @property
     def torch_dtype(self):
@@ -168,24 +172,25 @@ def _validate_planner(cfg: PlannerConfig) -> None:
 ENSEMBLE_MEMBERS = {"det_ensemble": 5, "anchored_ensemble": 5}
 """E = 5 for both ensembles (paper §3.1)."""
 
-# The quick profile, per task: (episodes, random-shooting sequences N, planning horizon H). Chosen by measurement so
-# that one cell of 5 seeds finishes in about half a minute on 2 cores for every model (see `quick_profile`).
-QUICK_PLAN: dict[str, tuple[int, int, int]] = {
-    "pendulum": (8, 100, 20),
-    "inverted_pendulum": (6, 100, 15),
-    "inverted_double_pendulum": (6, 100, 15),
-    "reacher": (8, 100, 10),
-    "hopper": (3, 100, 10),
-    "half_cheetah": (3, 100, 10),
+# The quick profile, per task: (episodes, random-shooting sequences N, planning horizon H, steps per episode or None
+# for the task's full horizon). Chosen by measurement so that one cell of 5 seeds takes about half a minute of one
+# core for most models (see `quick_profile` and the notes in the README).
+QUICK_PLAN: dict[str, tuple[int, int, int, int | None]] = {
+    "pendulum": (6, 100, 15, None),
+    "inverted_pendulum": (6, 100, 15, None),
+    "inverted_double_pendulum": (6, 100, 15, None),
+    "reacher": (8, 100, 10, None),
+    "hopper": (4, 50, 10, 200),
+    "half_cheetah": (4, 50, 10, 200),
 }
 QUICK_WIDTH = 64
-"""Hidden width of every NN-based model in the quick profile (two layers; concrete dropout gets twice this)."""
+"""Hidden width of every NN-based model in the quick profile (two layers)."""
 QUICK_MC_SAMPLES = 5
 QUICK_MAX_EPOCHS = 5
 QUICK_MEMBERS = 3
 
 
-def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int]:
+def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int, int | None]:
     """DESIGN §2 exactly: Table 4 widths, E = 5, T = 20, N = 500, H = 20, ε = 0.01, 50 IG candidates, Table 2
     episodes, the faithful (unfitted) GP, no standardisation."""
     layers, width = PAPER_HIDDEN[env].get(model, (0, 0))
@@ -196,33 +201,34 @@ def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
         mc_samples=20,
         gp_mode="faithful",
     )
-    return model_cfg, PlannerConfig(), task_episodes
+    return model_cfg, PlannerConfig(), task_episodes, None
 
 
-def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int]:
-    """The paper's algorithm scaled down for a 2-core laptop. Relative to `paper_profile` it changes only:
+def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int, int | None]:
+    """The paper's algorithm scaled down for a 2-core laptop. Relative to `paper_profile` it changes only sizes:
 
-    - episodes per task from Table 2 to QUICK_PLAN (3 to 8, the first still random);
-    - random shooting N = 500 → 100 sequences, horizon H per task in QUICK_PLAN (10 to 20);
-    - NN widths from Table 4 to two layers of QUICK_WIDTH = 64 (concrete dropout 2 × 128);
+    - episodes per task from Table 2 to QUICK_PLAN (4 to 8, the first still random);
+    - random shooting N = 500 → 100 sequences (50 on hopper and half_cheetah), horizon H = 20 → 10 to 15;
+    - hopper and half_cheetah episodes of 200 control steps instead of 500 (the other tasks keep their horizon);
+    - NN widths from Table 4 to two layers of QUICK_WIDTH = 64 for every NN model;
     - ensembles E = 5 → 3 members, concrete dropout T = 20 → 5 MC passes;
     - training up to 30 → 5 epochs per episode (patience, batch, lr, validation split unchanged).
 
-    ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and full episode lengths
+    ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and the procedure itself
     are unchanged.
     """
-    episodes, n_sequences, horizon = QUICK_PLAN[env]
-    layers = 0 if model not in PAPER_HIDDEN[env] else 2
-    width = 2 * QUICK_WIDTH if model == "concrete_dropout" else QUICK_WIDTH
+    episodes, n_sequences, horizon, steps = QUICK_PLAN[env]
+    layers = 2 if model in PAPER_HIDDEN[env] else 0
     model_cfg = ModelConfig(
         name=model,
-        hidden=(width,) * layers,
+        hidden=(QUICK_WIDTH,) * layers,
         members=QUICK_MEMBERS if model in ENSEMBLE_MEMBERS else 1,
         mc_samples=QUICK_MC_SAMPLES,
         gp_mode="faithful",
         train=TrainConfig(max_epochs=QUICK_MAX_EPOCHS),
     )
-    return model_cfg, PlannerConfig(n_sequences=n_sequences, horizon=horizon), min(episodes, task_episodes)
+    planner = PlannerConfig(n_sequences=n_sequences, horizon=horizon)
+    return model_cfg, planner, min(episodes, task_episodes), steps
 
 
 _PROFILE_BUILDERS = {"paper": paper_profile, "quick": quick_profile}
@@ -391,7 +397,7 @@ def resolve_config(
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
     if episodes is not None and episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
-    model_cfg, planner_cfg, profile_episodes = _PROFILE_BUILDERS[profile](env, model, task.episodes)
+    model_cfg, planner_cfg, profile_episodes, episode_steps = _PROFILE_BUILDERS[profile](env, model, task.episodes)
     config = RunConfig(
         env=env,
         model=model_cfg,
@@ -401,6 +407,7 @@ def resolve_config(
         backend=backend,
         device=resolve_device(device),
         planner=planner_cfg,
+        episode_steps=episode_steps,
     )
     config = apply_overrides(config, overrides or {})
     _validate_model(config.model)

@@ -203,7 +203,8 @@ def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
     task = get_task(config.env, **config.task_options)
     device, dtype = torch.device(config.device), config.torch_dtype
     streams = seed_streams(config.seeds, device)
-    n_seeds, horizon = len(streams), task.horizon
+    n_seeds = len(streams)
+    horizon = task.horizon if config.episode_steps is None else config.episode_steps
     sim = make_sim(task, n_seeds, config.backend)
     model = build_model(config, task, [s.model for s in streams])
     planner = RandomShooting(task, model, config.planner, [s.planner for s in streams])
