@@ -169,14 +169,16 @@ def _reference_posterior(model, x, y, q, x_shift, x_scale, y_shift, y_scale):
     return torch.stack(means), torch.stack(variances)
 
 
-@pytest.mark.parametrize("mode", ["faithful", "fitted"])
-def test_fast_posterior_equals_slow_reference(mode):
+@pytest.mark.parametrize("mode, standardize", [("faithful", False), ("faithful", True), ("fitted", False)])
+def test_fast_posterior_equals_slow_reference(mode, standardize):
     seeds, in_dim, out_dim = (0, 1), 3, 2
     x, y = random_data(seeds, 80, in_dim, out_dim)
     q = torch.randn(2, 25, in_dim, dtype=F64)
-    model = make_gp(mode, seeds, in_dim=in_dim, out_dim=out_dim, iters=20)
+    config = ModelConfig(name="gp", gp_mode=mode, gp_fit_iters=20, standardize=standardize)
+    model = GaussianProcess(in_dim=in_dim, out_dim=out_dim, config=config, dtype=F64,
+                            generators=[torch.Generator().manual_seed(s) for s in seeds])
     model.fit(x, y)
-    if mode == "faithful":  # one scalar per seed, no shift
+    if mode == "faithful" and not standardize:  # one scalar per seed, no shift
         x_shift, y_shift = torch.zeros(2, 1, dtype=F64), torch.zeros(2, out_dim, dtype=F64)
         x_scale = x.abs().amax((1, 2))[:, None]
         y_scale = y.abs().amax((1, 2))[:, None].expand(-1, out_dim)
@@ -187,6 +189,20 @@ def test_fast_posterior_equals_slow_reference(mode):
     pred = model.predict(q)
     torch.testing.assert_close(pred.mean, mean, rtol=0, atol=1e-6)
     torch.testing.assert_close(pred.epistemic, var, rtol=0, atol=1e-6)
+
+
+def test_prediction_blocks_do_not_change_the_result(monkeypatch):
+    # The cross-kernel is computed a block at a time (GPs, then query rows); any blocking gives the same numbers.
+    x, y = random_data((0, 1), 60, 3, 4)
+    q = torch.randn(2, 40, 3, dtype=F64)
+    model = make_gp(seeds=(0, 1), in_dim=3, out_dim=4)
+    model.fit(x, y)
+    monkeypatch.setitem(gp_module._BLOCK_ELEMENTS, "cpu", 2**30)  # all 8 GPs in one batched call
+    whole = model.predict(q)
+    monkeypatch.setitem(gp_module._BLOCK_ELEMENTS, "cpu", 7 * 60)  # one GP at a time, 7 query rows per block
+    pieces = model.predict(q)
+    for got, want in zip(pieces, whole):
+        torch.testing.assert_close(got, want, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("mode", ["faithful", "fitted"])

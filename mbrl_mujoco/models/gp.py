@@ -271,7 +271,7 @@ class GaussianProcess(DynamicsModel):
                 # Squared distances in float64: with lengthscales down to ~1e-3, ‖x̃‖² reaches 1e6 and float32's
                 # cancellation in ‖x‖² + ‖z‖² − 2x·z would cost whole units of r² between near neighbours.
                 r2 = torch.bmm(x_aug[block, part], post["z_aug"][block])
-                corr = _matern52(r2.to(self.dtype))  # (g × rows × N), unit signal variance
+                corr = _matern52(r2, self.dtype)  # (g × rows × N), unit signal variance
                 mean[block, part] = torch.bmm(corr, post["alpha"][block]).squeeze(-1)
                 if var is not None:
                     sf = signal[block, None]
@@ -312,12 +312,17 @@ def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.bmm(_augment_query(a), _augment_train(b)).clamp_min_(0.0)
 
 
-def _matern52(r2: torch.Tensor) -> torch.Tensor:
-    """Unit-variance Matérn-5/2 correlation (1 + r + r²/3) / exp(r) from `r2` = r² (consumed: overwritten in
-    place). The squared distances come from a matmul, so tiny negative values from rounding are clamped. Dividing
-    by exp(r) saves the pass that exp(−r) would need for the negation; where exp(r) overflows the quotient is the
-    correct 0."""
-    r = r2.clamp_min_(0.0).sqrt_()
+def _matern52(r2: torch.Tensor, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """Unit-variance Matérn-5/2 correlation (1 + r + r²/3) / exp(r), in `dtype` (default r2's), from `r2` = r²
+    (consumed: overwritten in place). The squared distances come from a matmul, so tiny negative values from
+    rounding are clamped. Each step is one pass over the block: the square root writes the narrower dtype
+    directly, and dividing by exp(r) saves the pass that exp(−r) would spend on the negation (where exp(r)
+    overflows, the quotient is the correct 0)."""
+    r2 = r2.clamp_min_(0.0)
+    if dtype is None or dtype == r2.dtype:
+        r = r2.sqrt_()
+    else:
+        r = torch.sqrt(r2, out=torch.empty(r2.shape, dtype=dtype, device=r2.device))
     e = torch.exp(r)
     return torch.addcmul(r, r, r, value=1 / 3).add_(1.0).div_(e)
 
