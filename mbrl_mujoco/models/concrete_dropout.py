@@ -65,25 +65,22 @@ class ConcreteDropoutNN(NeuralModel):
         for the seeds where `live` is true (others get the mask of u = ½). No log-variance when not `variance`."""
         p = torch.sigmoid(self.p_logit)
         logit_p = torch.log(p + self.EPS) - torch.log(1 - p + self.EPS)
-        # 1/(1 − p) is applied to the weights (a few thousand numbers) instead of the activations (millions).
-        scale = (1 / (1 - p)).unsqueeze(-1).unsqueeze(-1)
+        scale = 1 / (1 - p)
         n_hidden = len(self.config.hidden)
         h = x
         for layer in range(n_hidden):
-            dropped = self._drop(h, logit_p, layer, live, in_place=layer > 0)  # never overwrite the caller's x
-            h = torch.baddbmm(self.biases[layer], dropped, self.weights[layer] * scale[:, layer])
+            h = self._dense(h, layer, logit_p, scale, live, in_place=layer > 0)  # never overwrite the caller's x
             h = torch.relu(h) if torch.is_grad_enabled() else h.relu_()
-        mean_in = self._drop(h, logit_p, n_hidden, live, in_place=not variance)  # the log-variance head needs h
-        mean = torch.baddbmm(self.biases[n_hidden], mean_in, self.weights[n_hidden] * scale[:, n_hidden])
+        # The log-variance head needs h after the mean head has used it.
+        mean = self._dense(h, n_hidden, logit_p, scale, live, in_place=not variance)
         if not variance:
             return mean, None
-        last = n_hidden + 1
-        log_var = torch.baddbmm(self.biases[last], self._drop(h, logit_p, last, live, in_place=True), self.weights[last] * scale[:, last])
-        return mean, log_var
+        return mean, self._dense(h, n_hidden + 1, logit_p, scale, live, in_place=True)
 
-    def _drop(self, h: torch.Tensor, logit_p: torch.Tensor, layer: int, live: list[bool], *, in_place: bool):
-        """`h · keep` with the relaxed Bernoulli keep-mask of dropout layer `layer` (the 1/(1 − p) is in the weights);
-        `in_place` allows overwriting h when no graph is recorded."""
+    def _dense(self, h, layer: int, logit_p, scale, live: list[bool], *, in_place: bool) -> torch.Tensor:
+        """Dense layer `layer` applied to `h · keep / (1 − p)`, with the relaxed Bernoulli keep-mask of its dropout
+        layer; `in_place` allows overwriting h when no graph is recorded."""
+        weight, bias = self.weights[layer], self.biases[layer]
         noise = torch.empty_like(h)
         for s, (g, on) in enumerate(zip(self.generators, live)):
             if on:
@@ -91,18 +88,27 @@ class ConcreteDropoutNN(NeuralModel):
             else:
                 noise[s].fill_(0.5)
         shift = logit_p[:, layer].view(-1, 1, 1)
+        # 1/(1 − p) goes on the smaller operand: the weights when the rows outnumber the outputs (prediction,
+        # T·B rows), the activations otherwise (training minibatches of 32 rows against 1024-wide layers).
+        factor = scale[:, layer].view(-1, 1, 1)
+        on_weights = h.shape[1] > weight.shape[2]
         if torch.is_grad_enabled():
-            return h * torch.sigmoid(-(torch.logit(noise, eps=self.EPS) + shift) / self.TEMPERATURE)
-        # Prediction: the same formula in place, as few passes as possible over the largest tensors of the pass.
-        torch.logit(noise, eps=self.EPS, out=noise)
-        keep = torch.add(shift / -self.TEMPERATURE, noise, alpha=-1 / self.TEMPERATURE, out=noise).sigmoid_()
-        return h.mul_(keep) if in_place else h * keep
+            keep = torch.sigmoid(-(torch.logit(noise, eps=self.EPS) + shift) / self.TEMPERATURE)
+            dropped = h * keep if on_weights else h * (keep * factor)
+        else:
+            # Prediction: the same formula in place, as few passes as possible over the largest tensors of the pass.
+            torch.logit(noise, eps=self.EPS, out=noise)
+            keep = torch.add(shift / -self.TEMPERATURE, noise, alpha=-1 / self.TEMPERATURE, out=noise).sigmoid_()
+            if not on_weights:
+                keep.mul_(factor)
+            dropped = h.mul_(keep) if in_place else h * keep
+        return torch.baddbmm(bias, dropped, weight * factor if on_weights else weight)
 
     def regularizer(self) -> torch.Tensor:
         """The concrete-dropout regulariser per seed `(S,)`, summed over the dropout layers."""
         n = self.n_data
         p = torch.sigmoid(self.p_logit)
-        weight_sq = torch.stack([w.square().flatten(1).sum(dim=1) for w in self.weights], dim=1)
+        weight_sq = torch.stack([(w * w).flatten(1).sum(dim=1) for w in self.weights], dim=1)  # w * w: faster backward than square()
         weight_term = (self.LENGTH_SCALE**2 / n) * weight_sq / (1 - p)
         entropy_term = (2.0 / n) * self._fan_in * (p * torch.log(p) + (1 - p) * torch.log1p(-p))
         return (weight_term + entropy_term).sum(dim=1)
