@@ -65,8 +65,9 @@ def train(
     """Fit `params` (each `(S·E × …)`, requires_grad) in place on `inputs (S × N × in)`, `targets (S × N × out)`.
 
     Returns the FitReport with arrays `(S × E)`: epochs each member trained, its training loss (mean over that
-    epoch's minibatches) and validation loss at its best epoch. Raises ModelDiverged naming every seed/member whose
-    loss or parameters became non-finite while it was still training.
+    epoch's minibatches) and validation loss at its best epoch (with `config.val_fraction` 0 the training loss is
+    monitored instead). Raises ModelDiverged naming every seed/member whose loss or parameters became non-finite
+    while it was still training.
     """
     n_seeds, n_rows = inputs.shape[0], inputs.shape[1]
     n_members = n_seeds * members
