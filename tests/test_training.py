@@ -233,3 +233,8 @@ def test_divergence_names_the_seed_that_diverged():
     y[1] *= 1e200
     with pytest.raises(ModelDiverged, match="for seed 1 member 0, seed 1 member 1, seed 1 member 2;"):
         make("det_ensemble", (0, 1)).fit(x, y)
+
+
+def test_without_validation_split_the_training_loss_is_monitored():
+    report = make("det_nn", (0,), val_fraction=0.0, max_epochs=3).fit(*toy(1, 40))
+    assert report.epochs[0] == 3 and report.val_loss[0] == report.train_loss[0]
