@@ -652,6 +652,14 @@ def episodes_to_threshold(curve: np.ndarray, random_return: float, oracle_return
     return int(hits[0]) if hits.size else None
 
 
+def superseded_configs(store: ResultsStore, *, profile: str | None = None, backend: str | None = None) -> list[str]:
+    """Cells (as 'env/model') with finished runs of more than one configuration; summarize shows the latest."""
+    hashes: dict[tuple[str, str, str, str], set[str]] = {}
+    for run in store.runs(status="done", profile=profile, backend=backend):
+        hashes.setdefault(run.cell, set()).add(run.config_hash)
+    return [f"{cell[0]}/{cell[1]}" for cell in sorted(hashes, key=_cell_order) if len(hashes[cell]) > 1]
+
+
 def summarize(store: ResultsStore, *, profile: str | None = None, backend: str | None = None) -> list[CellSummary]:
     """A CellSummary per cell with a finished run (its latest one), sorted by (profile, backend, env, model).
 

@@ -161,7 +161,7 @@ def test_csv_numbers_and_bold(store_path):
         assert row["best"] == str((row["model"], row["task"]) in {("det_ensemble", "pendulum"), ("det_nn", "reacher")})
 
 
-def test_summary_is_the_latest_finished_run_only(store_path):
+def test_summary_is_the_latest_finished_run_only(store_path, capsys):
     with ResultsStore(store_path) as store:
         cell = {"env": "reacher", "model": "det_nn", "backend": "mujoco", "profile": "quick"}
         run = store.start_run(cell=cell, config={**cell, "changed": True}, seeds=[7])
@@ -172,6 +172,8 @@ def test_summary_is_the_latest_finished_run_only(store_path):
         cells = {(c.env, c.model): c for c in summarize(store)}
     assert cells[("reacher", "det_nn")].returns.tolist() == [[5.0, 6.0]]
     assert math.isnan(cells[("reacher", "det_nn")].robustness)  # one seed: no spread
+    table(store_path, "markdown")
+    assert "several configurations (the latest run of each is shown): reacher/det_nn" in capsys.readouterr().err
 
 
 def test_filters_and_empty_store(store_path, tmp_path, capsys):

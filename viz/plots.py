@@ -28,6 +28,8 @@ MODEL_STYLES = {
     "gp": {"color": "#0072B2"},
     "oracle": {"color": "#333333", "linestyle": "--"},
 }
+TICK_LABELS = {"inverted_pendulum": "Inverted\nPendulum", "inverted_double_pendulum": "Inverted\nDoublePendulum"}
+"""Two-line tick labels where a task's name is wider than its group of bars."""
 _FALLBACK = ["#D55E00", "#F0E442", "#999999", "#882255", "#44AA99"]
 FIGURE_FORMATS = ("png", "svg")
 
@@ -67,7 +69,7 @@ def plot_curves(ax, cells: Sequence[CellSummary], env: str, models: Sequence[str
         ax.plot(episodes, cell.curve_mean, label=model_label(model), linewidth=1.4, **style)
         if cell.n_seeds > 1:
             ax.fill_between(episodes, cell.curve_mean - cell.curve_std, cell.curve_mean + cell.curve_std,
-                            color=style["color"], alpha=0.15 if model != "oracle" else 0.08, linewidth=0)
+                            color=style["color"], alpha=0.12 if model != "oracle" else 0.07, linewidth=0)
     n_seeds = sorted({c.n_seeds for c in cells if c.env == env})
     ax.set_title(task_label(env))
     ax.set_xlabel("episode")
@@ -118,22 +120,22 @@ def figure_grid(cells: Sequence[CellSummary], envs: Sequence[str], models: Seque
 def figure_compute(cells: Sequence[CellSummary], envs: Sequence[str], models: Sequence[str]):
     """Wall-clock seconds per episode (all seeds of a cell together), grouped by task, log scale."""
     with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(max(4.6, 1.25 * len(envs) + 1.5), 3.3), layout="constrained")
-        width = 0.8 / max(1, len(models))
+        fig, ax = plt.subplots(figsize=(max(4.6, 1.3 * len(envs) + 1.2), 3.6), layout="constrained")
+        width = 0.84 / max(1, len(models))
         for i, model in enumerate(models):
             heights = [next((c.wall_per_episode for c in cells if c.env == env and c.model == model), np.nan)
                        for env in envs]
             x = np.arange(len(envs)) + (i - (len(models) - 1) / 2) * width
-            style = model_style(model, models)
-            ax.bar(x, heights, width=width * 0.92, color=style["color"], label=model_label(model), linewidth=0)
+            ax.bar(x, heights, width=width * 0.9, color=model_style(model, models)["color"],
+                   label=model_label(model), linewidth=0)
         ax.set_yscale("log")
-        ax.set_xticks(np.arange(len(envs)), [task_label(e) for e in envs], rotation=20 if len(envs) > 3 else 0,
-                      ha="right" if len(envs) > 3 else "center")
+        ax.set_xticks(np.arange(len(envs)), [TICK_LABELS.get(e, task_label(e)) for e in envs])
         ax.set_ylabel("wall-clock per episode [s]")
-        ax.set_title("Compute time (all seeds of a cell in lockstep)")
+        ax.set_title("Compute time per episode (all seeds of a cell in lockstep)")
         ax.grid(axis="x", visible=False)
-        ax.legend(loc="upper left", frameon=False, ncols=min(3, len(models)))
-        ax.set_ylim(top=ax.get_ylim()[1] * 4)  # room for the legend above the tallest bar
+        ax.grid(axis="y", which="minor", alpha=0.12, linewidth=0.4)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=min(3, len(models)),
+                   frameon=False)
     return fig
 
 
