@@ -30,9 +30,11 @@ class ReplayBuffer:
     """The last `capacity` transitions (s, a, s') of each of S seeds, as ring-buffer tensors `(S × capacity × dim)`.
 
     The seeds run in lockstep, so every seed holds the same number of transitions and one tensor serves them all.
+    Kept in float64 (the simulator's precision, a few hundred kB) so that the delta targets s' − s are formed before
+    any rounding to a float32 model's precision.
     """
 
-    def __init__(self, n_seeds: int, capacity: int, obs_dim: int, act_dim: int, *, device, dtype):
+    def __init__(self, n_seeds: int, capacity: int, obs_dim: int, act_dim: int, *, device, dtype=torch.float64):
         self.capacity = capacity
         self.obs = torch.zeros(n_seeds, capacity, obs_dim, device=device, dtype=dtype)
         self.actions = torch.zeros(n_seeds, capacity, act_dim, device=device, dtype=dtype)
@@ -61,10 +63,12 @@ class ReplayBuffer:
             order = (self._next + torch.arange(self.capacity, device=self.obs.device)) % self.capacity
         return self.obs[:, order], self.actions[:, order], self.next_obs[:, order]
 
-    def training_data(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Model inputs [s, a] `(S × len × in_dim)` and delta targets s' − s `(S × len × obs_dim)`, oldest first."""
+    def training_data(self, dtype: torch.dtype | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Model inputs [s, a] `(S × len × in_dim)` and delta targets s' − s `(S × len × obs_dim)`, oldest first,
+        in `dtype` (default the buffer's)."""
         obs, actions, next_obs = self.transitions()
-        return torch.cat([obs, actions], dim=-1), next_obs - obs
+        inputs, targets = torch.cat([obs, actions], dim=-1), next_obs - obs
+        return (inputs, targets) if dtype is None else (inputs.to(dtype), targets.to(dtype))
 
 
 def prediction_diagnostics(
@@ -201,15 +205,23 @@ def run_cell(config: RunConfig, observers: Sequence[Observer] = ()) -> CellResul
 
 def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
     task = get_task(config.env, **config.task_options)
+    sim = make_sim(task, len(config.seeds), config.backend)
+    try:
+        return _episodes(config, observers, task, sim)
+    finally:
+        if hasattr(sim, "close"):
+            sim.close()  # the rollout thread pool
+
+
+def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim) -> CellResult:
     device, dtype = torch.device(config.device), config.torch_dtype
     streams = seed_streams(config.seeds, device)
     n_seeds = len(streams)
     horizon = task.horizon if config.episode_steps is None else config.episode_steps
-    sim = make_sim(task, n_seeds, config.backend)
     model = build_model(config, task, [s.model for s in streams])
     planner = RandomShooting(task, model, config.planner, [s.planner for s in streams])
     explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
-    buffer = ReplayBuffer(n_seeds, config.buffer_size, task.obs_dim, task.act_dim, device=device, dtype=dtype)
+    buffer = ReplayBuffer(n_seeds, config.buffer_size, task.obs_dim, task.act_dim, device=device)
     step_observers = [o for o in observers if getattr(o, "wants_steps", False)]
     result = CellResult(seeds=config.seeds, returns=np.zeros((config.episodes, n_seeds)))
 
@@ -224,15 +236,15 @@ def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
         diagnostics = _untrained_diagnostics(n_seeds)
         if episode > 0:
             tic = time.perf_counter()
-            diagnostics.update(_fit_diagnostics(model.fit(*buffer.training_data())))
+            diagnostics.update(_fit_diagnostics(model.fit(*buffer.training_data(dtype))))
             clock["training"] += time.perf_counter() - tic
 
         tic = time.perf_counter()
         obs = sim.reset([s.reset for s in streams])
         clock["simulation"] += time.perf_counter() - tic
         for step in range(horizon):
+            physics = ep_physics[:, step] = sim.get_state()  # the oracle plans from it
             tic = time.perf_counter()
-            physics = ep_physics[:, step] = sim.get_state()
             explored = explorer.coin(episode)
             if episode == 0:
                 plan = None
@@ -278,7 +290,7 @@ def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
                     prediction_diagnostics(model, *episode_data, config.eval_horizon, physics=ep_physics)
                 )
         clock["diagnostics"] += time.perf_counter() - tic
-        buffer.extend(*episode_data)
+        buffer.extend(*[torch.as_tensor(x, device=device) for x in (ep_obs, ep_actions, ep_next)])
         clock["wall"] = time.perf_counter() - start
 
         result.returns[episode] = returns

@@ -7,7 +7,7 @@ import json
 
 from mbrl_mujoco.config import PROFILES, RunConfig, config_to_dict, override_keys, resolve_config
 from mbrl_mujoco.models import MODEL_NAMES, model_class
-from mbrl_mujoco.tasks import TASK_NAMES
+from mbrl_mujoco.tasks import TASK_NAMES, get_task
 
 HELP = "List the models with their settings for each profile (and the keys `run --set` accepts)."
 
@@ -43,6 +43,7 @@ def _row(config: RunConfig) -> dict[str, str]:
         "ε": str(p.epsilon),
         "IG": str(p.n_explore_candidates),
         "episodes": str(config.episodes),
+        "steps": str(config.episode_steps or get_task(config.env).horizon),
         "buffer": str(config.buffer_size),
     }
 
@@ -65,7 +66,8 @@ def main(args: argparse.Namespace) -> int:
         for config in configs:
             d = config_to_dict(config)
             out.append({"profile": config.profile, "env": config.env, "model": d["model"], "planner": d["planner"],
-                        "episodes": config.episodes, "buffer_size": config.buffer_size})
+                        "episodes": config.episodes, "episode_steps": config.episode_steps or get_task(config.env).horizon,
+                        "buffer_size": config.buffer_size})
         print(json.dumps(out, indent=2))
         return 0
     for model in models:
