@@ -274,6 +274,14 @@ class ResultsStore:
             )
 
     def close(self) -> None:
+        if not self.readonly:
+            # Back to a rollback journal: the closed file is then self-contained, and readers that cannot create
+            # WAL's shared-memory file (a read-only folder) can still open it. Fails harmlessly while others read.
+            try:
+                self._conn.execute("PRAGMA busy_timeout = 1000")  # do not wait long on a reader at exit
+                self._conn.execute("PRAGMA journal_mode = DELETE")
+            except sqlite3.Error:
+                pass
         self._conn.close()
 
     def __enter__(self) -> ResultsStore:

@@ -1,0 +1,143 @@
+"""The results store: schema and version, what a run row records, one transaction per episode, read-only access."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+import numpy as np
+import pytest
+
+from mbrl_mujoco.config import config_hash, config_to_dict, resolve_config
+from mbrl_mujoco.events import EpisodeEvent
+from mbrl_mujoco.results import (
+    APPLICATION_ID,
+    SCHEMA_VERSION,
+    ResultsStore,
+    StoreError,
+    StoreWriter,
+    hash_config,
+    pooled_mean_se,
+    seed_statistics,
+)
+
+SEEDS = [3, 7]
+
+
+@pytest.fixture(scope="module")
+def config():
+    return resolve_config("pendulum", "det_ensemble", profile="quick", seeds=SEEDS, device="cpu",
+                          overrides={"episodes": "2"})
+
+
+def event(episode, returns=(1.0, 2.0), **diagnostics):
+    return EpisodeEvent(episode, np.array(returns, float), {k: np.array(v, float) for k, v in diagnostics.items()},
+                        {"planning": 0.5, "training": 0.25, "simulation": 0.125, "wall": 1.0})
+
+
+def test_a_new_store_carries_its_schema_version(tmp_path):
+    path = tmp_path / "r.db"
+    ResultsStore(path).close()
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+        assert conn.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
+        assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete"  # self-contained once closed
+    conn.close()
+    ResultsStore(path).close()  # reopening our own store is fine
+
+
+def test_writer_records_the_run_and_each_episode(tmp_path, config):
+    path = tmp_path / "r.db"
+    with ResultsStore(path) as store:
+        writer = StoreWriter(store, config_to_dict(config), config.seeds)
+        writer.on_run_start(config_to_dict(config), list(config.seeds))
+        run = store.runs()[0]
+        assert (run.env, run.model, run.backend, run.profile, run.status) == (
+            "pendulum", "det_ensemble", "mujoco", "quick", "running")
+        assert run.config_hash == config_hash(config) == hash_config(config_to_dict(config))
+        assert run.config == json.loads(json.dumps(config_to_dict(config)))
+        assert run.seeds == SEEDS and run.device == "cpu"
+        assert run.versions["torch"] and run.versions["mujoco"] and run.versions["numpy"] and run.versions["gymnasium"]
+        writer.on_episode(event(0, one_step_mse=[np.nan, np.nan]))
+        writer.on_episode(event(1, (3.0, 4.0), one_step_mse=[0.5, 0.25]))
+        writer.on_run_end(None)
+        run = store.runs()[0]
+        assert run.status == "done" and run.error is None and run.finished_at >= run.started_at
+        assert (run.time_planning, run.time_training, run.time_simulation, run.time_wall) == (1.0, 0.5, 0.25, 2.0)
+        eps = store.episodes(run.id)
+        np.testing.assert_array_equal(eps.returns, [[1.0, 3.0], [2.0, 4.0]])
+        np.testing.assert_array_equal(eps.diagnostics["one_step_mse"], [[np.nan, 0.5], [np.nan, 0.25]])
+        np.testing.assert_array_equal(eps.wall, [1.0, 1.0])
+
+
+def test_a_failed_run_keeps_its_cause_and_its_episodes(tmp_path, config):
+    with ResultsStore(tmp_path / "r.db") as store:
+        writer = StoreWriter(store, config_to_dict(config), config.seeds)
+        writer.on_run_start()
+        writer.on_episode(event(0))
+        try:
+            raise FloatingPointError("NaN in the training loss")
+        except FloatingPointError as err:
+            writer.on_run_end(err)
+        run = store.runs()[0]
+        assert run.status == "failed"
+        assert "FloatingPointError: NaN in the training loss" in run.error and "Traceback" in run.error
+        assert store.episode_count(run.id) == 2
+
+
+def test_an_episode_is_one_transaction_and_stored_once(tmp_path, config):
+    with ResultsStore(tmp_path / "r.db") as store:
+        writer = StoreWriter(store, config_to_dict(config), config.seeds)
+        writer.on_run_start()
+        writer.on_episode(event(0))
+        with pytest.raises(sqlite3.IntegrityError):
+            writer.on_episode(event(0))  # the same episode again
+        with pytest.raises(ValueError, match="3 returns for 2 seeds"):
+            writer.on_episode(event(1, (1.0, 2.0, 3.0)))
+        with pytest.raises(ValueError, match="diagnostic 'nll' has 1 values for 2 seeds"):
+            writer.on_episode(event(1, nll=[0.1]))
+        # nothing of the refused episodes was written, not even the first seed's row
+        assert store.episode_count(writer.run_id) == 2
+
+
+def test_read_only_store_refuses_writes_and_missing_files(tmp_path, config):
+    path = tmp_path / "r.db"
+    with ResultsStore(path) as store:
+        StoreWriter(store, config_to_dict(config), config.seeds).on_run_start()
+    before = path.read_bytes()
+    with ResultsStore(path, readonly=True) as store:
+        assert len(store.runs()) == 1
+        with pytest.raises(StoreError, match="read-only"):
+            store.start_run(cell={"env": "pendulum", "model": "gp", "backend": "mujoco", "profile": "quick"},
+                            config={}, seeds=[0])
+        with pytest.raises(sqlite3.OperationalError, match="readonly"):
+            store._conn.execute("DELETE FROM runs")  # the connection itself is read-only (mode=ro)
+    assert path.read_bytes() == before
+    with pytest.raises(StoreError, match="does not exist"):
+        ResultsStore(tmp_path / "nope.db", readonly=True)
+    assert not (tmp_path / "nope.db").exists()
+    with pytest.raises(StoreError, match="is a folder"):
+        ResultsStore(tmp_path)
+
+
+def test_a_reader_sees_committed_episodes_while_the_writer_runs(tmp_path, config):
+    path = tmp_path / "r.db"
+    with ResultsStore(path) as store:
+        writer = StoreWriter(store, config_to_dict(config), config.seeds)
+        writer.on_run_start()
+        writer.on_episode(event(0))
+        with ResultsStore(path, readonly=True) as reader:
+            assert reader.episode_count(writer.run_id) == 2
+            writer.on_episode(event(1))
+            assert reader.episode_count(writer.run_id) == 4
+
+
+def test_statistics_by_hand():
+    returns = np.array([[1.0, 2.0, 3.0], [5.0, 6.0, 7.0]])
+    mean, se, n = pooled_mean_se(returns)
+    assert (mean, n) == (4.0, 6)
+    assert se == pytest.approx(np.sqrt(((returns - 4.0) ** 2).sum() / 5) / np.sqrt(6))
+    se_seed, low, high, std = seed_statistics(returns)
+    assert std == pytest.approx(np.std([2.0, 6.0], ddof=1)) and se_seed == pytest.approx(std / np.sqrt(2))
+    assert 2.0 <= low <= high <= 6.0
+    assert all(np.isnan(seed_statistics(returns[:1])))
