@@ -176,17 +176,17 @@ ENSEMBLE_MEMBERS = {"det_ensemble": 5, "anchored_ensemble": 5}
 # for the task's full horizon). Chosen by measurement so that one cell of 5 seeds takes about half a minute of one
 # core for most models (see `quick_profile` and the notes in the README).
 QUICK_PLAN: dict[str, tuple[int, int, int, int | None]] = {
-    "pendulum": (6, 100, 15, None),
-    "inverted_pendulum": (6, 100, 15, None),
-    "inverted_double_pendulum": (6, 100, 15, None),
-    "reacher": (8, 100, 10, None),
-    "hopper": (4, 50, 10, 200),
-    "half_cheetah": (4, 50, 10, 200),
+    "pendulum": (5, 60, 15, None),
+    "inverted_pendulum": (6, 60, 15, None),
+    "inverted_double_pendulum": (6, 60, 15, None),
+    "reacher": (8, 60, 10, None),
+    "hopper": (4, 40, 10, 150),
+    "half_cheetah": (4, 40, 10, 150),
 }
 QUICK_WIDTH = 64
 """Hidden width of every NN-based model in the quick profile (two layers)."""
 QUICK_MC_SAMPLES = 5
-QUICK_MAX_EPOCHS = 5
+QUICK_MAX_EPOCHS = 15
 QUICK_MEMBERS = 3
 
 
@@ -208,11 +208,11 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
     """The paper's algorithm scaled down for a 2-core laptop. Relative to `paper_profile` it changes only sizes:
 
     - episodes per task from Table 2 to QUICK_PLAN (4 to 8, the first still random);
-    - random shooting N = 500 → 100 sequences (50 on hopper and half_cheetah), horizon H = 20 → 10 to 15;
-    - hopper and half_cheetah episodes of 200 control steps instead of 500 (the other tasks keep their horizon);
+    - random shooting N = 500 → 60 sequences (40 on hopper and half_cheetah), horizon H = 20 → 10 to 15;
+    - hopper and half_cheetah episodes of 150 control steps instead of 500 (the other tasks keep their horizon);
     - NN widths from Table 4 to two layers of QUICK_WIDTH = 64 for every NN model;
     - ensembles E = 5 → 3 members, concrete dropout T = 20 → 5 MC passes;
-    - training up to 30 → 5 epochs per episode (patience, batch, lr, validation split unchanged).
+    - training up to 30 → 15 epochs per episode (patience, batch, lr, validation split unchanged).
 
     ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and the procedure itself
     are unchanged.
