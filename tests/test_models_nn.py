@@ -111,7 +111,7 @@ def test_mc_dropout_prediction_matches_a_loop_over_passes(fitted):
     prediction = model.predict(GRID)
     model.generators[0].set_state(state)
     with torch.no_grad():
-        means, log_vars = model.forward(GRID.repeat(1, t, 1), [True], variance=True)
+        means, log_vars = model.forward(GRID.repeat(1, t, 1), [True], variance=True, passes=t)
     passes = [means[:, k * b : (k + 1) * b] for k in range(t)]
     variances = [log_vars[:, k * b : (k + 1) * b].exp() for k in range(t)]
     mean = sum(passes) / t
@@ -119,6 +119,20 @@ def test_mc_dropout_prediction_matches_a_loop_over_passes(fitted):
     torch.testing.assert_close(prediction.epistemic, sum((p - mean) ** 2 for p in passes) / t)
     torch.testing.assert_close(prediction.aleatoric, sum(variances) / t)
     assert all(not torch.equal(passes[0], p) for p in passes[1:])  # every pass has its own masks
+
+
+def test_mc_dropout_pass_is_one_sampled_network(fitted):
+    """At prediction all rows of a pass share its masks (one network sample per pass); in training every row has
+    its own."""
+    model = fitted["concrete_dropout"]
+    t, same = model.config.mc_samples, GRID[:, :1].expand(-1, 6, -1)
+    with torch.no_grad():
+        shared, _ = model.forward(same.repeat(1, t, 1), [True], variance=False, passes=t)
+        per_row, _ = model.forward(same.repeat(1, t, 1), [True], variance=False)
+    blocks = shared.view(1, t, 6, -1)
+    torch.testing.assert_close(blocks, blocks[:, :, :1].expand_as(blocks), rtol=0, atol=0)
+    assert not torch.equal(blocks[:, 0], blocks[:, 1])
+    assert not torch.equal(per_row[:, 0], per_row[:, 1])
 
 
 # --- concrete dropout's learnt rate and noise model ----------------------------------------------------------

@@ -11,8 +11,13 @@ The regulariser of each layer, added to the heteroscedastic NLL, is
     l²/N · ‖W‖² / (1 − p)  +  2/N · fan_in · (p log p + (1 − p) log(1 − p)),   l = 1e-4, N = rows of the fit.
 
 Prediction runs T = config.mc_samples passes as one batched call: the queries are replicated T times along the
-row axis, each row with its own masks. The masks at prediction time are the same relaxed (continuous) masks as in
-training, as the reference implementation's MC-dropout mode uses; all masks come from the seed's generator.
+row axis, and each pass draws one set of masks shared by all its rows, i.e. pass k is one sampled network
+applied to every query. (The reference draws a mask per row. Each query's T predictions have the same
+distribution either way; sharing the masks makes the planner compare its 500 sequences under the same T
+networks, and cuts the random numbers drawn per prediction from T·B·width to T·width per layer, which was
+most of the cost of a planning step on the CPU.) The masks at prediction time are the same relaxed (continuous)
+masks as in training, as the reference implementation's MC-dropout mode uses; all masks come from the seed's
+generator. Training draws a mask per row, as the reference does.
 """
 
 from __future__ import annotations
@@ -60,38 +65,49 @@ class ConcreteDropoutNN(NeuralModel):
     def parameters(self) -> list[torch.Tensor]:
         return [*self.weights, *self.biases, self.p_logit]
 
-    def forward(self, x: torch.Tensor, live: list[bool], *, variance: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Mean and log-variance `(S × R × out)` of one stochastic pass per row of `x (S × R × in)`; masks are drawn
-        for the seeds where `live` is true (others get the mask of u = ½). No log-variance when not `variance`."""
+    def forward(
+        self, x: torch.Tensor, live: list[bool], *, variance: bool, passes: int | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Mean and log-variance `(S × R × out)` for `x (S × R × in)`; masks are drawn for the seeds where `live` is
+        true (others get the mask of u = ½). Without `passes` every row has its own masks (training); with it the
+        rows are `passes` equal blocks and each block shares one set of masks (prediction). No log-variance when
+        not `variance`."""
         p = torch.sigmoid(self.p_logit)
         logit_p = torch.log(p + self.EPS) - torch.log(1 - p + self.EPS)
         scale = 1 / (1 - p)
         n_hidden = len(self.config.hidden)
         h = x
         for layer in range(n_hidden):
-            h = self._dense(h, layer, logit_p, scale, live, in_place=layer > 0)  # never overwrite the caller's x
+            h = self._dense(h, layer, logit_p, scale, live, passes, in_place=layer > 0)  # never overwrite the caller's x
             h = torch.relu(h) if torch.is_grad_enabled() else h.relu_()
         # The log-variance head needs h after the mean head has used it.
-        mean = self._dense(h, n_hidden, logit_p, scale, live, in_place=not variance)
+        mean = self._dense(h, n_hidden, logit_p, scale, live, passes, in_place=not variance)
         if not variance:
             return mean, None
-        return mean, self._dense(h, n_hidden + 1, logit_p, scale, live, in_place=True)
+        return mean, self._dense(h, n_hidden + 1, logit_p, scale, live, passes, in_place=True)
 
-    def _dense(self, h, layer: int, logit_p, scale, live: list[bool], *, in_place: bool) -> torch.Tensor:
+    def _dense(self, h, layer: int, logit_p, scale, live: list[bool], passes: int | None, *, in_place: bool):
         """Dense layer `layer` applied to `h · keep / (1 − p)`, with the relaxed Bernoulli keep-mask of its dropout
-        layer; `in_place` allows overwriting h when no graph is recorded."""
+        layer (one per row, or one per block of rows when `passes` is given); `in_place` allows overwriting h when
+        no graph is recorded."""
         weight, bias = self.weights[layer], self.biases[layer]
-        noise = torch.empty_like(h)
+        n_seeds, rows, width = h.shape
+        if passes is not None:
+            h = h.view(n_seeds, passes, rows // passes, width)
+            noise = torch.empty(n_seeds, passes, 1, width, device=h.device, dtype=h.dtype)
+        else:
+            noise = torch.empty_like(h)
         for s, (g, on) in enumerate(zip(self.generators, live)):
             if on:
                 noise[s].uniform_(generator=g)
             else:
                 noise[s].fill_(0.5)
-        shift = logit_p[:, layer].view(-1, 1, 1)
+        per_seed = (-1,) + (1,) * (noise.dim() - 1)  # broadcast over rows (and passes), per seed
+        shift = logit_p[:, layer].view(per_seed)
         # 1/(1 − p) goes on the smaller operand: the weights when the rows outnumber the outputs (prediction,
         # T·B rows), the activations otherwise (training minibatches of 32 rows against 1024-wide layers).
-        factor = scale[:, layer].view(-1, 1, 1)
-        on_weights = h.shape[1] > weight.shape[2]
+        factor = scale[:, layer].view(per_seed)
+        on_weights = rows > weight.shape[2]
         if torch.is_grad_enabled():
             keep = torch.sigmoid(-(torch.logit(noise, eps=self.EPS) + shift) / self.TEMPERATURE)
             dropped = h * keep if on_weights else h * (keep * factor)
@@ -102,7 +118,8 @@ class ConcreteDropoutNN(NeuralModel):
             if not on_weights:
                 keep.mul_(factor)
             dropped = h.mul_(keep) if in_place else h * keep
-        return torch.baddbmm(bias, dropped, weight * factor if on_weights else weight)
+        weight = weight * factor.view(-1, 1, 1) if on_weights else weight
+        return torch.baddbmm(bias, dropped.view(n_seeds, rows, width), weight)
 
     def regularizer(self) -> torch.Tensor:
         """The concrete-dropout regulariser per seed `(S,)`, summed over the dropout layers."""
@@ -122,7 +139,7 @@ class ConcreteDropoutNN(NeuralModel):
     def predict_standardized(self, x: torch.Tensor, *, variance: bool) -> Prediction:
         s, b, _ = x.shape
         t = self.config.mc_samples
-        mean, log_var = self.forward(x.repeat(1, t, 1), [True] * s, variance=variance)
+        mean, log_var = self.forward(x.repeat(1, t, 1), [True] * s, variance=variance, passes=t)
         mean = mean.view(s, t, b, self.out_dim)
         if not variance:
             return Prediction(mean.mean(dim=1), None, None)
