@@ -134,7 +134,12 @@ def main() -> None:
     for env in args.envs:
         for model in args.models:
             for s in args.seeds:
-                r = measure(env, model, s, repeats=args.repeats, budget=args.budget, device=args.device)
+                try:
+                    r = measure(env, model, s, repeats=args.repeats, budget=args.budget, device=args.device)
+                except Exception as err:  # one broken model must not cost the rest of the table
+                    print(f"  {env}/{model} S={s} failed: {type(err).__name__}: {err}", flush=True)
+                    rows.append([env, model, s, "failed", *["–"] * 6])
+                    continue
                 results[env, model, s] = r
                 mark = "~" if r["estimated"] else ""
                 bare = r["bare"]
