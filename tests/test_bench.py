@@ -170,7 +170,7 @@ def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
     """The real loop (quick profile, 2 seeds, 4 episodes, 2 cells): SIGKILL the driver mid-cell; the rerun keeps the
     finished cell, restarts the interrupted one, and the table equals that of an uninterrupted run."""
     killed, clean = tmp_path / "killed.db", tmp_path / "clean.db"
-    grid_args = dict(envs="pendulum,inverted_pendulum", models="det_nn", episodes=4)
+    grid_args = dict(envs="inverted_pendulum,pendulum", models="det_nn", episodes=4)  # the slower cell second
     # one torch thread: results must not depend on the thread count, and on a shared machine more threads crawl
     command = lambda db: [sys.executable, "-m", "mbrl_mujoco",  # noqa: E731
                           *bench_args(db, "--workers", "1", "--threads", "1", **grid_args)]
