@@ -23,12 +23,12 @@ the paper's planner assumes: a rejected call leaves every copy as it was.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Sequence
 
 import mujoco
 import numpy as np
+import torch
 from mujoco import rollout as mj_rollout
 
 from mbrl_mujoco.sim.base import BatchedSim
@@ -70,15 +70,13 @@ class StateLayout:
 
 
 def default_threads() -> int:
-    """CPUs this process may run on: the rollout thread pool's default size."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    """The rollout thread pool's default size: torch's intra-op thread count, the one CPU budget per process that
+    `run --threads` and the grid's workers set (so parallel cells do not oversubscribe the cores)."""
+    return torch.get_num_threads()
 
 
 class MujocoSim(BatchedSim):
-    """S copies of `task` on MuJoCo. `nthread` sizes the thread pool of `rollout()` (default: all usable CPUs).
+    """S copies of `task` on MuJoCo. `nthread` sizes the thread pool of `rollout()` (default: torch's thread count).
 
     `step()` advances each copy by `task.frame_skip` calls of `mj_step` on its own MjData and then applies
     `task.post_step` (the pendulum's speed clip) where the task has one. `rollout()` runs mujoco's native batched
