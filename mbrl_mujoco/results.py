@@ -42,7 +42,7 @@ CELL_KEYS = ("env", "model", "backend", "profile")
 """A cell of the grid: the run's identity besides its configuration hash."""
 
 # Packages whose versions every run records (missing ones are recorded as absent, not an error).
-RECORDED_PACKAGES = ("mbrl-mujoco", "torch", "mujoco", "numpy", "gymnasium", "dm-control", "gpytorch", "scipy", "pybullet", "ray")
+RECORDED_PACKAGES = ("mbrl-mujoco", "torch", "mujoco", "numpy", "gymnasium", "dm-control", "rerun-sdk", "scipy", "pybullet", "ray")
 
 _SCHEMA = """
 CREATE TABLE runs (

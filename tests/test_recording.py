@@ -147,7 +147,7 @@ def test_executed_and_planned_values_equal_the_loops(run, task):
     np.testing.assert_array_equal(_values(temporal["/action/torque"], "Scalars:scalars")[:, 0], [e.action[s, 0] for e in steps])
 
     planned = [(g, e) for g, e in enumerate(steps) if e.plan is not None]
-    rows = {r["global_step"]: r for r in temporal[f"/obs/theta_dot/planned"]}
+    rows = {r["global_step"]: r for r in temporal["/obs/theta_dot/planned"]}
     for g, e in planned[:-1]:  # the one-step-ahead prediction sits at the step it predicts
         assert rows[g + 1]["Scalars:scalars"][0] == e.plan.predicted[s, 0, o.theta_dot]
     returns = {r["global_step"]: r["Scalars:scalars"] for r in temporal["/planned_return/chosen"]}

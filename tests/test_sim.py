@@ -12,7 +12,6 @@ from functools import cached_property
 import mujoco
 import numpy as np
 import pytest
-import torch
 
 from mbrl_mujoco.sim import BACKENDS, make_sim
 from mbrl_mujoco.sim.mujoco_sim import MujocoSim

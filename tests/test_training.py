@@ -11,7 +11,6 @@ import torch
 from mbrl_mujoco.config import ModelConfig, TrainConfig
 from mbrl_mujoco.models import ModelDiverged, model_class
 from mbrl_mujoco.models import training
-from mbrl_mujoco.models.mlp import DeterministicNN
 
 NN_MODELS = ("det_nn", "det_ensemble", "anchored_ensemble", "concrete_dropout")
 F64 = torch.float64

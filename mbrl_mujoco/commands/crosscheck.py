@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from mbrl_mujoco.commands import positive_int
 from mbrl_mujoco.crosscheck import CrosscheckConfig, compare_engines
 from mbrl_mujoco.tasks import TASK_NAMES, get_task
 
@@ -15,16 +16,6 @@ HELP = (
 )
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = CrosscheckConfig()
     parser.add_argument(
@@ -32,11 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"task, or all (default): {', '.join(TASK_NAMES)}",
     )
     parser.add_argument(
-        "--episodes", type=_positive_int, default=defaults.episodes,
+        "--episodes", type=positive_int, default=defaults.episodes,
         help=f"random-policy episodes per engine (default {defaults.episodes})",
     )
     parser.add_argument(
-        "--states", type=_positive_int, default=defaults.n_states,
+        "--states", type=positive_int, default=defaults.n_states,
         help=f"trajectories whose states are compared (default {defaults.n_states})",
     )
     parser.add_argument("--seed", type=int, default=defaults.seed, help=f"seed of every draw (default {defaults.seed})")

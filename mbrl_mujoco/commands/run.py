@@ -10,6 +10,7 @@ from typing import Callable
 
 import numpy as np
 
+from mbrl_mujoco.commands import positive_int
 from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent, Observer
 from mbrl_mujoco.models import MODEL_NAMES
@@ -20,16 +21,6 @@ from mbrl_mujoco.viz.record_options import add_record_arguments, record_observer
 HELP = "Run one cell (task × model × seeds) of the benchmark and store every episode."
 
 DEFAULT_RESULTS = Path("runs/results.db")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def _seed_list(text: str) -> tuple[int, ...]:
@@ -49,8 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", required=True, choices=MODEL_NAMES, metavar="MODEL", help=f"model: {', '.join(MODEL_NAMES)}")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=_seed_list, help="comma-separated seeds, e.g. 0,1,2,3,4")
-    seeds.add_argument("--n-seeds", type=_positive_int, default=5, help="seeds 0 … N−1 (default 5)")
-    parser.add_argument("--episodes", type=_positive_int, help="episodes per seed, the first random (default: the profile's)")
+    seeds.add_argument("--n-seeds", type=positive_int, default=5, help="seeds 0 … N−1 (default 5)")
+    parser.add_argument("--episodes", type=positive_int, help="episodes per seed, the first random (default: the profile's)")
     parser.add_argument("--profile", choices=PROFILES, default="paper", help="paper (faithful, default) or quick (laptop-sized)")
     parser.add_argument("--device", choices=DEVICES, default="auto", help="auto (cuda if visible, default), cpu or cuda")
     parser.add_argument("--backend", choices=BACKENDS, default="mujoco", help="simulator (default mujoco)")
@@ -61,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a setting, e.g. planner.n_sequences=100, model.hidden=64,64, task_options.height_mode=mbbl "
         "(repeatable; `mbrl-mujoco models --keys` lists the keys)",
     )
-    parser.add_argument("--threads", type=_positive_int, help="torch CPU threads (default: torch's own choice)")
+    parser.add_argument("--threads", type=positive_int, help="torch CPU threads (default: torch's own choice)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     for hook in ARGUMENT_HOOKS:
         hook(parser)

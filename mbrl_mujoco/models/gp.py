@@ -35,12 +35,11 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Iterator, Sequence
+from typing import Iterator
 
 import numpy as np
 import torch
 
-from mbrl_mujoco.config import ModelConfig
 from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction, check_finite
 from mbrl_mujoco.models.standardize import Standardizer
 
@@ -76,18 +75,10 @@ class GaussianProcess(DynamicsModel):
     factorisation needed (0 where none).
     """
 
-    def __init__(
-        self,
-        *,
-        in_dim: int,
-        out_dim: int,
-        config: ModelConfig,
-        generators: Sequence[torch.Generator],
-        device: torch.device | str = "cpu",
-        dtype: torch.dtype = torch.float32,
-        fit_points: int = FIT_POINTS,
-    ):
-        super().__init__(in_dim=in_dim, out_dim=out_dim, config=config, generators=generators, device=device, dtype=dtype)
+    def __init__(self, *, fit_points: int = FIT_POINTS, **kwargs):
+        """`kwargs` as DynamicsModel's; `fit_points` bounds the rows the fitted mode's likelihood is optimised on."""
+        super().__init__(**kwargs)
+        config, in_dim, out_dim = self.config, self.in_dim, self.out_dim
         if config.gp_mode not in GP_MODES:
             raise ValueError(f"unknown gp_mode {config.gp_mode!r}; valid modes: {', '.join(GP_MODES)}")
         if config.gp_mode == "fitted" and config.gp_fit_iters < 0:

@@ -6,12 +6,10 @@ what will happen. It learns nothing and predicts only through `imagine()`, which
 
 from __future__ import annotations
 
-from typing import Sequence
 
 import numpy as np
 import torch
 
-from mbrl_mujoco.config import ModelConfig
 from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_finite
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.tasks import Task
@@ -29,19 +27,9 @@ class Oracle(DynamicsModel):
     would have to guess the hidden state. Rather than guess, it predicts only from the physics state.
     """
 
-    def __init__(
-        self,
-        *,
-        in_dim: int,
-        out_dim: int,
-        config: ModelConfig,
-        generators: Sequence[torch.Generator],
-        device: torch.device | str = "cpu",
-        dtype: torch.dtype = torch.float32,
-        task: Task,
-        backend: str = "mujoco",
-    ):
-        super().__init__(in_dim=in_dim, out_dim=out_dim, config=config, generators=generators, device=device, dtype=dtype)
+    def __init__(self, *, task: Task, backend: str = "mujoco", **kwargs):
+        """`kwargs` as DynamicsModel's; `task` and `backend` name the simulator it rolls out."""
+        super().__init__(**kwargs)
         self.task = task
         self.backend = backend
         self.sim = make_sim(task, 1, backend)  # its rollout() leaves its one copy untouched; only rollout is used

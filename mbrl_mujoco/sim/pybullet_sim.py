@@ -63,7 +63,6 @@ import sys
 import tempfile
 import weakref
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Sequence
 
 import mujoco
