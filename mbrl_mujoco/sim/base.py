@@ -48,6 +48,13 @@ class BatchedSim(abc.ABC):
         """Observations `(B × H × obs_dim)` after each of H control steps from `states (B × nstate)` under
         `actions (B × H × act_dim)`. Leaves the S copies untouched."""
 
+    def observe_copies(self, copies: Sequence) -> np.ndarray:
+        """Observations `(S × obs_dim)` of `copies`, each exposing MuJoCo-convention `qpos`, `qvel`, `sensordata`."""
+        qpos = np.stack([c.qpos for c in copies])
+        qvel = np.stack([c.qvel for c in copies])
+        sensordata = np.stack([c.sensordata for c in copies])
+        return np.asarray(self.task.observation(qpos, qvel, sensordata), dtype=np.float64)
+
     def check_actions(self, actions: np.ndarray, leading: tuple[int, ...]) -> np.ndarray:
         """Validated float64 actions of shape `leading + (act_dim,)`, clipped to the action box."""
         actions = np.asarray(actions, dtype=np.float64)

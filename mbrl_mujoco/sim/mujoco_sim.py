@@ -131,10 +131,7 @@ class MujocoSim(BatchedSim):
         return self.observation()
 
     def observation(self) -> np.ndarray:
-        qpos = np.stack([d.qpos for d in self._data])
-        qvel = np.stack([d.qvel for d in self._data])
-        sensordata = np.stack([d.sensordata for d in self._data])
-        return np.asarray(self.task.observation(qpos, qvel, sensordata), dtype=np.float64)
+        return self.observe_copies(self._data)
 
     def get_state(self) -> np.ndarray:
         states = np.empty((self.n_copies, self.nstate))

@@ -489,10 +489,7 @@ class PybulletSim(BatchedSim):
         return self.observation()
 
     def observation(self) -> np.ndarray:
-        qpos = np.stack([w.qpos for w in self._worlds])
-        qvel = np.stack([w.qvel for w in self._worlds])
-        sensordata = np.stack([w.sensordata for w in self._worlds])
-        return np.asarray(self.task.observation(qpos, qvel, sensordata), dtype=np.float64)
+        return self.observe_copies(self._worlds)
 
     def get_state(self) -> np.ndarray:
         return np.stack([self._row(w) for w in self._worlds])
