@@ -16,18 +16,8 @@ from mbrl_mujoco.gym_envs import register_all
 from mbrl_mujoco.tasks import TASK_NAMES, task_class
 
 
-def task_or_skip(name: str):
-    """The task's class; the test is skipped only while the task's module has not been written yet."""
-    try:
-        return task_class(name)
-    except ModuleNotFoundError as err:
-        if err.name != f"mbrl_mujoco.tasks.{name}":
-            raise
-        pytest.skip(f"task module mbrl_mujoco.tasks.{name} does not exist yet")
-
-
 def make(name: str):
-    return gym.make(task_or_skip(name).gym_id)
+    return gym.make(task_class(name).gym_id)
 
 
 @pytest.fixture(params=TASK_NAMES)
@@ -44,7 +34,7 @@ def test_check_env(name):
 
 
 def test_registration_is_idempotent(name):
-    cls = task_or_skip(name)
+    cls = task_class(name)
     spec = gym.spec(cls.gym_id)
     register_all()
     register_all()
@@ -106,7 +96,7 @@ def test_same_seed_same_trajectory(name):
         return np.array(obs)
 
     first = run()
-    assert np.isfinite(first).all() and first.shape == (31, task_or_skip(name)().obs_dim)
+    assert np.isfinite(first).all() and first.shape == (31, task_class(name)().obs_dim)
     np.testing.assert_array_equal(first, run())
 
 

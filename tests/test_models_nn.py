@@ -9,6 +9,7 @@ import torch
 from mbrl_mujoco.config import ModelConfig, TrainConfig
 from mbrl_mujoco.models import DynamicsModel, model_class
 from mbrl_mujoco.models.standardize import Standardizer
+from mbrl_mujoco.tasks import get_task
 
 NN_MODELS = ("det_nn", "det_ensemble", "anchored_ensemble", "concrete_dropout")
 UNCERTAIN_MODELS = ("det_ensemble", "anchored_ensemble", "concrete_dropout")
@@ -216,8 +217,7 @@ def test_ensembles_refuse_a_single_member():
 @pytest.mark.parametrize("name", NN_MODELS)
 def test_imagine_rolls_out_the_mean_for_a_task(name):
     """Through the protocol: built for a task from the registry, batched over S = 2 seeds, float32."""
-    tasks = pytest.importorskip("mbrl_mujoco.tasks")
-    task = tasks.get_task("pendulum")
+    task = get_task("pendulum")
     config = ModelConfig(name, hidden=(16, 16), members=3, mc_samples=4, train=TrainConfig(max_epochs=2))
     model = model_class(name).for_task(task, config=config, generators=[torch.Generator().manual_seed(s) for s in (0, 1)])
     d, a = task.obs_dim, task.act_dim

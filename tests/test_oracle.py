@@ -10,7 +10,7 @@ from mbrl_mujoco.config import ModelConfig
 from mbrl_mujoco.models import model_class
 from mbrl_mujoco.models.oracle import Oracle
 from mbrl_mujoco.sim.mujoco_sim import MujocoSim
-from test_sim import ALL_TASKS, ToyHopper, random_actions, started_sim, task_or_skip
+from test_sim import ALL_TASKS, ToyHopper, make_task, random_actions, started_sim
 
 
 def make_oracle(task, n_seeds: int, dtype=torch.float64) -> Oracle:
@@ -22,7 +22,7 @@ def make_oracle(task, n_seeds: int, dtype=torch.float64) -> Oracle:
 
 @pytest.fixture(params=ALL_TASKS)
 def task(request):
-    return task_or_skip(request.param)
+    return make_task(request.param)
 
 
 @pytest.mark.parametrize("horizon", [1, 20])
@@ -89,7 +89,7 @@ def test_bad_input_gets_clear_errors():
 
 
 def test_registry_builds_the_oracle_for_a_registered_task():
-    task = task_or_skip("pendulum")
+    task = make_task("pendulum")
     oracle = make_oracle(task, 1)
     assert isinstance(oracle, Oracle) and isinstance(oracle.sim, MujocoSim)
     assert (oracle.in_dim, oracle.out_dim) == (task.obs_dim + task.act_dim, task.obs_dim)

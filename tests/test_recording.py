@@ -291,16 +291,11 @@ def test_episode_selection_and_seed_are_validated(tmp_path, task):
 # Every task: its geoms draw, and its observation maps back to a configuration with the same task point
 
 
-def _task_or_skip(name):
-    try:
-        return get_task(name)
-    except (ImportError, AttributeError, FileNotFoundError, ValueError) as err:  # a task still being written
-        pytest.skip(f"task {name} does not load yet: {err}")
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)
 def test_every_geom_draws_and_observations_map_back_to_the_task_point(name):
-    task = _task_or_skip(name)
+    task = get_task(name)
     model = task.model
     assert len(geom_archetypes(model)) == len(visible_geoms(model)) > 0
     kinematics, qpos_from_obs = task_view(task)

@@ -87,14 +87,11 @@ TOY_TASKS = {"toy_hopper": ToyHopper, "toy_clipped_hopper": ToyClippedHopper}
 ALL_TASKS = TASK_NAMES + tuple(TOY_TASKS)
 
 
-def task_or_skip(name: str) -> Task:
-    """The task called `name`; a registry task whose module does not import yet (being written) is skipped."""
+def make_task(name: str) -> Task:
+    """The task called `name`: a toy task of this file or one from the registry."""
     if name in TOY_TASKS:
         return TOY_TASKS[name]()
-    try:
-        return get_task(name)
-    except ImportError as error:
-        pytest.skip(f"task module for {name!r} does not import yet: {error}")
+    return get_task(name)
 
 
 def random_actions(task: Task, rng: np.random.Generator, shape: tuple[int, ...], *, beyond: float = 1.0) -> np.ndarray:
@@ -115,7 +112,7 @@ def started_sim(task: Task, n_copies: int, seed: int = 0, warmup: int = 5, **kwa
 
 @pytest.fixture(params=ALL_TASKS)
 def task(request) -> Task:
-    return task_or_skip(request.param)
+    return make_task(request.param)
 
 
 def test_observations_are_finite_and_shaped(task):
@@ -290,7 +287,7 @@ def test_toy_exercises_warm_start_and_lagging_sensors():
 
 
 def test_rollout_applies_the_pendulums_speed_clip_exactly():
-    task = task_or_skip("pendulum")
+    task = make_task("pendulum")
     sim = MujocoSim(task, 4, nthread=2)
     sim.reset([np.random.default_rng(k) for k in range(4)])
     states = sim.get_state()
