@@ -9,7 +9,10 @@ import math
 import types
 import typing
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import Any, Mapping
+
+import numpy as np
 
 # The paper's Table 4: hidden layers of the NN-based models, per task, as (layers, width).
 PAPER_HIDDEN: dict[str, dict[str, tuple[int, int]]] = {
@@ -449,6 +452,30 @@ def config_from_dict(data: Mapping[str, Any]) -> RunConfig:
 
 
 def config_hash(config: RunConfig) -> str:
-    """sha256 of the canonical JSON of `config` (sorted keys, no whitespace): equal configs, equal hashes."""
-    text = json.dumps(config_to_dict(config), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+    """The run's identity within its cell: `hash_config` of its JSON form."""
+    return hash_config(config_to_dict(config))
+
+
+def canonical_json(value: Any) -> str:
+    """JSON with sorted keys and no whitespace: the same configuration always gives the same text."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=_json_default, allow_nan=True)
+
+
+def hash_config(config: dict[str, Any]) -> str:
+    """SHA-256 (hex) of a configuration's canonical JSON: a run's identity within its cell.
+
+    `config_hash(c)` is this of `config_to_dict(c)`, so runs written by `run` and by `bench` recognise each other."""
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (set, frozenset)):
+        return sorted(value)
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON-serialisable in a run configuration: {type(value).__name__}")
+

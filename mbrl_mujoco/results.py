@@ -17,7 +17,6 @@ Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA applica
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
 import math
 import os
@@ -33,6 +32,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from mbrl_mujoco.config import canonical_json, hash_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 
 SCHEMA_VERSION = 1
@@ -85,31 +85,6 @@ CREATE TABLE episodes (
 
 class StoreError(Exception):
     """A results store that cannot be opened or used as asked (missing folder, foreign or corrupt file, version)."""
-
-
-def canonical_json(value: Any) -> str:
-    """JSON with sorted keys and no whitespace: the same configuration always gives the same text."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=_json_default, allow_nan=True)
-
-
-def hash_config(config: dict[str, Any]) -> str:
-    """SHA-256 (hex) of a configuration's canonical JSON: a run's identity within its cell.
-
-    Equals `mbrl_mujoco.config.config_hash(c)` for `config_to_dict(c)`, so runs written by `run` and by `bench`
-    recognise each other."""
-    return hashlib.sha256(canonical_json(config).encode()).hexdigest()
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, (set, frozenset)):
-        return sorted(value)
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON-serialisable in a run configuration: {type(value).__name__}")
 
 
 @functools.lru_cache(maxsize=1)
