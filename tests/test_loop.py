@@ -15,13 +15,6 @@ from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Pre
 from mbrl_mujoco.loop import ReplayBuffer, prediction_diagnostics, run_cell
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 def small(env="pendulum", model="det_nn", seeds=(0, 1), episodes=2, **overrides):
     """A small quick-profile cell: few sequences, a short horizon."""

@@ -17,14 +17,6 @@ F64 = torch.float64
 NOISE_STD = 0.1
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # These networks are tiny; on a shared 2-core machine two intra-op threads only contend (20× slower here).
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 def sin_data(n: int, *, noise=lambda x: NOISE_STD, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     """`(1 × n × 1)` inputs uniform on [−1, 1] and targets sin(3x) + noise(x)·ε, float64."""

@@ -16,14 +16,6 @@ from mbrl_mujoco.planning.random_shooting import RandomShooting, score
 from mbrl_mujoco.seeding import SeedStreams, seed_streams, uniform
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    # Tiny tensors: threads only add contention on a shared machine.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 class ToyTask:
     """Duck-typed task: a box of actions and a batched reward, without a MuJoCo model."""

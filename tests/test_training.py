@@ -16,14 +16,6 @@ NN_MODELS = ("det_nn", "det_ensemble", "anchored_ensemble", "concrete_dropout")
 F64 = torch.float64
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # These networks are tiny; on a shared 2-core machine two intra-op threads only contend (20× slower here).
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 def toy(n_seeds: int, n: int, *, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noisy sin data on [−1, 1], different for every seed: inputs and targets `(S × n × 1)` in float64."""
