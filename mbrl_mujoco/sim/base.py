@@ -55,6 +55,17 @@ class BatchedSim(abc.ABC):
         sensordata = np.stack([c.sensordata for c in copies])
         return np.asarray(self.task.observation(qpos, qvel, sensordata), dtype=np.float64)
 
+    def check_states(self, states: np.ndarray, leading: tuple[int, ...] | None = None) -> np.ndarray:
+        """Validated float64 state rows `(B × nstate)`; `leading` fixes B when given. A backend sets
+        `self.nstate`, the length of its state rows."""
+        states = np.asarray(states, dtype=np.float64)
+        if states.ndim != 2 or states.shape[1] != self.nstate or (leading is not None and states.shape[:1] != leading):
+            rows = "B" if leading is None else leading[0]
+            raise ValueError(f"states must have shape ({rows}, {self.nstate}) (rows × nstate), got {states.shape}")
+        if not np.isfinite(states).all():
+            raise ValueError("states contain NaN or infinite values; they must be finite")
+        return states
+
     def check_actions(self, actions: np.ndarray, leading: tuple[int, ...]) -> np.ndarray:
         """Validated float64 actions of shape `leading + (act_dim,)`, clipped to the action box."""
         actions = np.asarray(actions, dtype=np.float64)

@@ -219,16 +219,6 @@ class MujocoSim(BatchedSim):
 
     # ---------------------------------------------------------------- helpers
 
-    def check_states(self, states: np.ndarray, leading: tuple[int, ...] | None = None) -> np.ndarray:
-        """Validated float64 state rows `(B × nstate)`; `leading` fixes B when given."""
-        states = np.asarray(states, dtype=np.float64)
-        if states.ndim != 2 or states.shape[1] != self.nstate or (leading is not None and states.shape[:1] != leading):
-            rows = "B" if leading is None else leading[0]
-            raise ValueError(f"states must have shape ({rows}, {self.nstate}) (rows × nstate), got {states.shape}")
-        if not np.isfinite(states).all():
-            raise ValueError("states contain NaN or infinite values; they must be finite")
-        return states
-
     def _read_state(self, data: mujoco.MjData, row: np.ndarray) -> None:
         physics = np.empty(self.layout.physics.stop)
         mujoco.mj_getState(self.model, data, physics, _FULLPHYSICS)
