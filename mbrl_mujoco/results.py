@@ -28,7 +28,7 @@ import traceback
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -552,7 +552,8 @@ BOOTSTRAP_SEED = 0
 
 @dataclass(frozen=True)
 class CellSummary:
-    """One finished cell (the latest `done` run of env × model × backend × profile) and its statistics.
+    """One finished cell (env × model × backend × profile: its latest `done` run, pooled with earlier runs of the same
+    configuration and other seeds, `run_ids`) and its statistics; `config_hash` is the latest run's.
 
     Returns `returns (S × E)` over seeds and episodes. The paper's statistic: `mean` of all S·E returns and `se`, the
     standard error of that pooled sample, `std(ddof=1) / sqrt(S·E)` (`count` = S·E). Beside it, over seeds:
@@ -560,10 +561,10 @@ class CellSummary:
     per-seed means (`ci_low`, `ci_high`; NaN with one seed), and `robustness`, the seed-to-seed standard deviation
     of the per-seed mean returns (ddof=1). `curve_mean`, `curve_std (E,)`: the learning curve over seeds (std with
     ddof=1; zero with one seed). `episodes_to_threshold`: see `summarize`. Times are wall-clock seconds of the whole cell
-    (its seeds run together); `diagnostics` name → mean over seeds and episodes where defined.
+    (its seeds run together, summed over its runs where seeds ran separately); `diagnostics` name → mean over seeds and episodes where defined.
     """
 
-    run_id: int
+    run_ids: tuple[int, ...]
     env: str
     model: str
     backend: str
@@ -636,39 +637,85 @@ def episodes_to_threshold(curve: np.ndarray, random_return: float, oracle_return
 
 
 def superseded_configs(store: ResultsStore, *, profile: str | None = None, backend: str | None = None) -> list[str]:
-    """Cells (as 'env/model') with finished runs of more than one configuration; summarize shows the latest."""
-    hashes: dict[tuple[str, str, str, str], set[str]] = {}
+    """Cells (as 'env/model') with finished runs of more than one configuration (seeds aside); summarize shows
+    the latest."""
+    configs: dict[tuple[str, str, str, str], set[str]] = {}
     for run in store.runs(status="done", profile=profile, backend=backend):
-        hashes.setdefault(run.cell, set()).add(run.config_hash)
-    return [f"{cell[0]}/{cell[1]}" for cell in sorted(hashes, key=_cell_order) if len(hashes[cell]) > 1]
+        configs.setdefault(run.cell, set()).add(seedless_config(run))
+    return [f"{cell[0]}/{cell[1]}" for cell in sorted(configs, key=_cell_order) if len(configs[cell]) > 1]
+
+
+def seedless_config(run: RunRecord) -> str:
+    """A run's configuration without its seeds, as canonical JSON: runs equal in it are one cell's seeds."""
+    return canonical_json({key: value for key, value in run.config.items() if key != "seeds"})
+
+
+def pooled_runs(runs: Sequence[RunRecord]) -> list[RunRecord]:
+    """The finished runs (oldest first) of one cell that its summary pools: the latest run, and the earlier runs of
+    the same configuration apart from seeds whose seeds no later pooled run covers (a seed run twice counts once,
+    its latest run)."""
+    latest = seedless_config(runs[-1])
+    pooled, covered = [], set()
+    for run in reversed(runs):
+        if seedless_config(run) == latest and covered.isdisjoint(run.seeds):
+            pooled.append(run)
+            covered.update(run.seeds)
+    return pooled
+
+
+def pool_episodes(parts: Sequence[RunEpisodes]) -> RunEpisodes:
+    """Runs of disjoint seeds as one, rows sorted by seed: returns and diagnostics stacked, and the per-episode
+    wall-clock and time split summed (the cost of running every seed, separately or in lockstep)."""
+    if len({part.returns.shape[1] for part in parts}) > 1:
+        raise StoreError(f"pooled runs have different episode counts: {[part.returns.shape[1] for part in parts]}")
+    seeds = [seed for part in parts for seed in part.seeds]
+    order = np.argsort(seeds, kind="stable")
+
+    def stack(rows: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(rows)[order]
+
+    names = sorted({name for part in parts for name in part.diagnostics})
+    blank = [np.full(part.returns.shape, np.nan) for part in parts]
+    return RunEpisodes(
+        seeds=[seeds[i] for i in order],
+        returns=stack([part.returns for part in parts]),
+        wall=np.sum([part.wall for part in parts], axis=0),
+        timing={name: np.sum([part.timing[name] for part in parts], axis=0)
+                for name in parts[0].timing if all(name in part.timing for part in parts)},
+        diagnostics={name: stack([part.diagnostics.get(name, empty) for part, empty in zip(parts, blank)])
+                     for name in names},
+    )
 
 
 def summarize(store: ResultsStore, *, profile: str | None = None, backend: str | None = None) -> list[CellSummary]:
-    """A CellSummary per cell with a finished run (its latest one), sorted by (profile, backend, env, model).
+    """A CellSummary per cell with a finished run, sorted by (profile, backend, env, model). A cell's summary is its
+    latest finished run, pooled with the earlier runs of the same configuration and other seeds (`pooled_runs`):
+    `bench --seeds` runs a long cell a few seeds at a time.
 
     Sample efficiency per (profile, backend, env): the random policy's return is the mean of episode 0 (random for
     every model) over every seed of every model on the task; the oracle's return is its mean over episodes 1… (the
     planned ones; episode 0 when it ran only one) and seeds. Without an oracle run the field stays None.
     """
-    latest: dict[tuple[str, str, str, str], RunRecord] = {}
+    by_cell: dict[tuple[str, str, str, str], list[RunRecord]] = {}
     for run in store.runs(status="done", profile=profile, backend=backend):
-        latest[run.cell] = run  # runs come oldest first: the last one wins
+        by_cell.setdefault(run.cell, []).append(run)  # runs come oldest first
     cells = []
-    for key in sorted(latest, key=_cell_order):
-        run = latest[key]
-        eps = store.episodes(run.id)
+    for key in sorted(by_cell, key=_cell_order):
+        runs = pooled_runs(by_cell[key])
+        eps = pool_episodes([store.episodes(run.id) for run in runs])
         returns = eps.returns
         complete = ~np.isnan(returns).any(axis=0)
         if not complete.all():
-            raise StoreError(f"run {run.id} ({run.env}/{run.model}) is marked done but misses episodes; rerun it with --force")
+            ids = ", ".join(str(run.id) for run in runs)
+            raise StoreError(f"run(s) {ids} ({key[0]}/{key[1]}) marked done but missing episodes; rerun with --force")
         mean, se, count = pooled_mean_se(returns)
         se_seed, low, high, robust = seed_statistics(returns)
         timing = {name: float(np.nansum(values)) for name, values in eps.timing.items() if name != "wall"}
         wall = float(np.nansum(eps.wall))
         diagnostics = {name: _nanmean(values) for name, values in sorted(eps.diagnostics.items())}
         cells.append(CellSummary(
-            run_id=run.id, env=run.env, model=run.model, backend=run.backend, profile=run.profile,
-            config_hash=run.config_hash, returns=returns, count=count, mean=mean, se=se, se_seed=se_seed,
+            run_ids=tuple(sorted(run.id for run in runs)), env=key[0], model=key[1], backend=key[2], profile=key[3],
+            config_hash=runs[0].config_hash, returns=returns, count=count, mean=mean, se=se, se_seed=se_seed,
             ci_low=low, ci_high=high, robustness=robust, curve_mean=returns.mean(axis=0),
             curve_std=returns.std(axis=0, ddof=1) if returns.shape[0] > 1 else np.zeros(returns.shape[1]), wall=wall, wall_per_episode=wall / returns.shape[1], timing=timing,
             diagnostics=diagnostics,

@@ -138,6 +138,49 @@ def test_changed_configuration_is_a_new_run(tmp_path, monkeypatch):
     assert [r[3] for r in runs_of(db)] == ["done", "done"]  # both configurations kept
 
 
+def test_seeds_run_separately_pool_into_the_lockstep_table(tmp_path):
+    """`--seeds` runs a few seeds of a cell at a time; the summary pools them into what one lockstep run gives."""
+    from mbrl_mujoco.results import summarize
+
+    def bench(db, *seeds):
+        argv = bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", envs="pendulum",
+                          models="det_nn")
+        if seeds:
+            at = argv.index("--n-seeds")
+            argv[at:at + 2] = ["--seeds", ",".join(map(str, seeds))]
+        assert cli_main(argv) == 0
+
+    lockstep, split = tmp_path / "lockstep.db", tmp_path / "split.db"
+    bench(lockstep)
+    bench(split, 1)
+    bench(split, 0)
+    runs = runs_of(split)
+    bench(split, 1)
+    assert runs_of(split) == runs  # seed 1 is finished: skipped
+    with ResultsStore(lockstep, readonly=True) as a, ResultsStore(split, readonly=True) as b:
+        (one,), (pooled,) = summarize(a), summarize(b)
+    assert len(pooled.run_ids) == 2 and len(one.run_ids) == 1
+    np.testing.assert_array_equal(pooled.returns, one.returns)
+    assert (pooled.mean, pooled.se, pooled.count) == (one.mean, one.se, one.count)
+    assert pooled.diagnostics == one.diagnostics
+    assert pooled.timing["planning"] == pytest.approx(one.timing["planning"] * 2)  # each run reports its own time
+
+
+def test_bad_seed_list_fails_before_any_work(tmp_path, capsys):
+    db = tmp_path / "r.db"
+    argv = bench_args(db, "--cell-runner", "test_bench:fake_runner")
+    at = argv.index("--n-seeds")
+    for bad, message in [("1,x", "expected comma-separated non-negative integers"), ("2,2", "seeds must be distinct")]:
+        argv[at:at + 2] = ["--seeds", bad]
+        with pytest.raises(SystemExit):
+            cli_main(argv)
+        assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli_main(bench_args(db, "--seeds", "1"))  # bench_args gives --n-seeds too
+    assert "argument --seeds: not allowed with argument --n-seeds" in capsys.readouterr().err
+    assert not db.exists()
+
+
 def test_worker_that_dies_is_recorded_and_the_grid_goes_on(tmp_path):
     db = tmp_path / "r.db"
     cells = _cells(["pendulum", "reacher"], ["det_nn"])
@@ -159,7 +202,7 @@ def _cells(envs, models, episodes=3):
     from mbrl_mujoco.commands.bench import config_resolver
     from argparse import Namespace
 
-    args = Namespace(n_seeds=2, profile="quick", episodes=None, device="cpu", backend="mujoco")
+    args = Namespace(n_seeds=2, seeds=None, profile="quick", episodes=None, device="cpu", backend="mujoco")
     return grid.make_cells(envs, models, config_resolver(args, {"episodes": str(episodes)}))
 
 

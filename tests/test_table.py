@@ -13,7 +13,7 @@ import pytest
 
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import ResultsStore, summarize
+from mbrl_mujoco.results import ResultsStore, RunEpisodes, StoreError, pool_episodes, summarize
 
 SEEDS = [0, 1, 2]
 EPISODES = 4
@@ -174,6 +174,34 @@ def test_summary_is_the_latest_finished_run_only(store_path, capsys):
     assert math.isnan(cells[("reacher", "det_nn")].robustness)  # one seed: no spread
     table(store_path, "markdown")
     assert "several configurations (the latest run of each is shown): reacher/det_nn" in capsys.readouterr().err
+
+
+def test_runs_of_other_seeds_pool_and_a_rerun_seed_supersedes(tmp_path, capsys):
+    path = tmp_path / "pooled.db"
+    cell = {"env": "pendulum", "model": "gp", "backend": "mujoco", "profile": "quick"}
+
+    def add(seeds, returns, **config):
+        run = store.start_run(cell=cell, config={**cell, **config, "seeds": seeds}, seeds=seeds)
+        for e in range(2):
+            store.add_episode(run, seeds, EpisodeEvent(e, np.array([r[e] for r in returns], float)), wall_s=3.0)
+        store.finish_run(run)
+        return run
+
+    with ResultsStore(path) as store:
+        other = add([5], [[-1, -1]], changed=True)  # another configuration: never pooled
+        first = add([0, 1], [[-9, -8], [-7, -6]])
+        add([2], [[-5, -4]])
+        rerun = add([1], [[-3, -2]])  # seed 1 again: replaces it, and with it the lockstep run of seeds 0 and 1
+        with pytest.raises(StoreError, match="different episode counts"):
+            pool_episodes([store.episodes(rerun), RunEpisodes(seeds=[9], returns=np.zeros((1, 3)), wall=np.zeros(3),
+                                                               timing={}, diagnostics={})])
+    with ResultsStore(path, readonly=True) as store:
+        (summary,) = summarize(store)
+    assert summary.returns.tolist() == [[-3, -2], [-5, -4]]  # seeds 1 and 2, in seed order
+    assert first not in summary.run_ids and rerun in summary.run_ids and other not in summary.run_ids
+    assert summary.wall == 2 * 2 * 3.0
+    assert "| Gaussian Process | 12 s in 2 runs |" in table(path, "markdown")
+    assert "several configurations (the latest run of each is shown): pendulum/gp" in capsys.readouterr().err
 
 
 def test_filters_and_empty_store(store_path, tmp_path, capsys):

@@ -129,8 +129,9 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
               lambda c: "—" if c.episodes_to_threshold is None else str(c.episodes_to_threshold)),
         table("Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
               "robust", lambda c: _num(c.robustness)),
-        table("Compute time", "wall-clock of the whole cell (its seeds run together) and relative to det_nn on "
-              "the same task", lambda c: _wall(c.wall, det_nn_wall.get(c.env))),
+        table("Compute time", "wall-clock of the whole cell (its seeds run together; the sum over its runs, marked "
+              "'in N runs', where its seeds ran separately) and relative to det_nn on the same task",
+              lambda c: _wall(c.wall, det_nn_wall.get(c.env), len(c.run_ids))),
         table("Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
               lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True) for k in TIME_PARTS)),
     ]
@@ -151,12 +152,12 @@ def _num(value: float, *, sig: bool = False) -> str:
     return f"{value:.2f}"
 
 
-def _wall(seconds: float, reference: float | None) -> str:
+def _wall(seconds: float, reference: float | None, runs: int = 1) -> str:
     text = _seconds(seconds)
     if reference:
         ratio = seconds / reference
         text += f" ({ratio:.1f}×)" if ratio < 10 else f" ({ratio:.0f}×)"
-    return text
+    return text + (f" in {runs} runs" if runs > 1 else "")
 
 
 def _seconds(seconds: float) -> str:
@@ -242,7 +243,7 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
         det_nn_wall = {c.env: c.wall for c in group if c.model == "det_nn"}
         for c in group:
             record = {
-                "profile": c.profile, "backend": c.backend, "task": c.env, "model": c.model, "run_id": c.run_id,
+                "profile": c.profile, "backend": c.backend, "task": c.env, "model": c.model, "run_ids": list(c.run_ids),
                 "config_hash": c.config_hash, "seeds": c.n_seeds, "episodes": c.n_episodes, "count": c.count,
                 "mean": c.mean, "se": c.se, "best": (c.model, c.env) in best,
                 "se_seed": c.se_seed, "ci_low": c.ci_low, "ci_high": c.ci_high, "robustness": c.robustness,

@@ -9,6 +9,8 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from mbrl_mujoco.commands import seed_list
+
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
 
 DEFAULT_RESULTS = "runs/results.db"
@@ -20,7 +22,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated tasks, or 'all' (default: all six)")
     parser.add_argument("--models", default="all", metavar="LIST|all",
                         help="comma-separated models, or 'all' (default: the five models and the oracle)")
-    parser.add_argument("--n-seeds", type=int, default=5, help="seeds per cell, run in lockstep (default: 5)")
+    seeds = parser.add_mutually_exclusive_group()
+    seeds.add_argument("--n-seeds", type=int, default=5, help="seeds 0 … N−1 per cell, run in lockstep (default: 5)")
+    seeds.add_argument("--seeds", type=seed_list, default=None, metavar="LIST",
+                       help="these seeds instead, e.g. 3 or 2,3: a long cell can be run a few seeds at a time, and "
+                            "`table` pools the cell's runs of disjoint seeds")
     parser.add_argument("--profile", default="paper", help="paper (full size) or quick (minutes on a laptop)")
     parser.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda (default: auto)")
@@ -72,7 +78,7 @@ def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Call
     from mbrl_mujoco.config import config_hash, config_to_dict, resolve_config
     from mbrl_mujoco.grid import Cell
 
-    seeds = tuple(range(args.n_seeds))
+    seeds = args.seeds or tuple(range(args.n_seeds))
 
     def resolve(env: str, model: str) -> Cell:
         config = resolve_config(env, model, profile=args.profile, seeds=seeds, episodes=args.episodes,

@@ -10,7 +10,7 @@ from typing import Callable
 
 import numpy as np
 
-from mbrl_mujoco.commands import positive_int
+from mbrl_mujoco.commands import positive_int, seed_list
 from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent, Observer
 from mbrl_mujoco.models import MODEL_NAMES
@@ -23,23 +23,11 @@ HELP = "Run one cell (task × model × seeds) of the benchmark and store every e
 DEFAULT_RESULTS = Path("runs/results.db")
 
 
-def _seed_list(text: str) -> tuple[int, ...]:
-    try:
-        seeds = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, e.g. 0,1,2, got {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, e.g. 0,1,2, got {text!r}")
-    if len(set(seeds)) != len(seeds):
-        raise argparse.ArgumentTypeError(f"seeds must be distinct, got {text!r}")
-    return seeds
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", required=True, choices=TASK_NAMES, metavar="ENV", help=f"task: {', '.join(TASK_NAMES)}")
     parser.add_argument("--model", required=True, choices=MODEL_NAMES, metavar="MODEL", help=f"model: {', '.join(MODEL_NAMES)}")
     seeds = parser.add_mutually_exclusive_group()
-    seeds.add_argument("--seeds", type=_seed_list, help="comma-separated seeds, e.g. 0,1,2,3,4")
+    seeds.add_argument("--seeds", type=seed_list, help="comma-separated seeds, e.g. 0,1,2,3,4")
     seeds.add_argument("--n-seeds", type=positive_int, default=5, help="seeds 0 … N−1 (default 5)")
     parser.add_argument("--episodes", type=positive_int, help="episodes per seed, the first random (default: the profile's)")
     parser.add_argument("--profile", choices=PROFILES, default="paper", help="paper (faithful, default) or quick (laptop-sized)")
