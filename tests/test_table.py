@@ -228,3 +228,31 @@ def test_table_opens_the_store_read_only(store_path):
             assert len(summarize(store)) == len(KNOWN)
     finally:
         store_path.chmod(0o644)
+
+
+def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_path, tmp_path, capsys):
+    text = table(store_path, "markdown", "--against-paper")
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+            for line in text.split("### Ranking")[0].splitlines() if line.startswith("| ") and "Model" not in line}
+    mean, se, _ = hand_mean_se(KNOWN[("pendulum", "det_nn")])
+    assert rows["Deterministic NN"][:2] == [f"{mean:.2f} ± {se:.2f}", "-424.68 ± 25.76"]
+    assert rows["Concrete Dropout NN"][:2] == ["—", "**-315.40 ± 18.70**"]  # not run here; the paper's best
+    assert rows["Oracle (simulator)"][1] == "—"
+    assert "| Deterministic NN | — / 5 | — / 5 |" in text  # ranks need all five models on the task
+
+    full = tmp_path / "full.db"
+    means = {"det_nn": -30.0, "det_ensemble": -20.0, "concrete_dropout": -40.0, "anchored_ensemble": -10.0, "gp": -25.0}
+    with ResultsStore(full) as store:
+        for model, value in means.items():
+            cell = {"env": "reacher", "model": model, "backend": "mujoco", "profile": "paper"}
+            run = store.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
+            for e in range(2):
+                store.add_episode(run, [0, 1], EpisodeEvent(e, np.array([value - 1, value + 1])), wall_s=1.0)
+            store.finish_run(run)
+    ranks = table(full, "markdown", "--against-paper").split("### Ranking")[1]
+    # ours: anchored 1, ensemble 2, gp 3, det_nn 4, dropout 5; the paper's reacher: dropout 1, gp 2, ensemble 3, ...
+    for line in ["| Anchored Ensembling | 1 / 4 |", "| Deterministic Ensemble | 2 / 3 |", "| Gaussian Process | 3 / 2 |",
+                 "| Deterministic NN | 4 / 5 |", "| Concrete Dropout NN | 5 / 1 |"]:
+        assert line in ranks
+    assert cli_main(["table", "--results", str(full), "--format", "json", "--against-paper"]) == 2
+    assert "the comparison with the paper is a markdown or latex table, not json" in capsys.readouterr().err

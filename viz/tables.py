@@ -76,6 +76,25 @@ class Table:
     cells: dict[tuple[str, str], tuple[str, bool]]
 
 
+PAPER_TABLE1 = {
+    "pendulum": {"det_nn": (-424.68, 25.76), "det_ensemble": (-352.50, 22.41), "concrete_dropout": (-315.40, 18.70),
+                 "anchored_ensemble": (-407.99, 26.62), "gp": (-417.49, 24.33)},
+    "inverted_pendulum": {"det_nn": (-279.52, 39.41), "det_ensemble": (-81.48, 18.98),
+                          "concrete_dropout": (-126.17, 29.67), "anchored_ensemble": (-289.99, 40.06),
+                          "gp": (-115.58, 34.45)},
+    "inverted_double_pendulum": {"det_nn": (-66.19, 2.08), "det_ensemble": (-48.37, 1.82),
+                                 "concrete_dropout": (-34.95, 1.67), "anchored_ensemble": (-58.54, 2.03),
+                                 "gp": (-53.03, 1.98)},
+    "reacher": {"det_nn": (-35.22, 0.54), "det_ensemble": (-34.05, 0.48), "concrete_dropout": (-31.22, 0.35),
+                "anchored_ensemble": (-34.58, 0.51), "gp": (-31.80, 0.36)},
+    "half_cheetah": {"det_nn": (-80.08, 1.63), "det_ensemble": (-71.32, 1.46), "concrete_dropout": (-27.09, 1.72),
+                     "anchored_ensemble": (-81.67, 1.49), "gp": (-78.18, 1.50)},
+    "hopper": {"det_nn": (-750.75, 41.27), "det_ensemble": (-601.73, 38.52), "concrete_dropout": (-368.25, 37.50),
+               "anchored_ensemble": (-715.41, 38.70), "gp": (-765.24, 43.83)},
+}
+"""The paper's Table 1 (mean return ± standard error over 5 seeds and all episodes; PyBullet, Gym's pendulum)."""
+
+
 def group_cells(cells: Sequence[CellSummary]) -> dict[tuple[str, str], list[CellSummary]]:
     """(profile, backend) → its cells, in the order summarize gave them."""
     groups: dict[tuple[str, str], list[CellSummary]] = {}
@@ -144,6 +163,46 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     return tables
 
 
+def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
+    """Our returns beside the paper's Table 1, and each model's rank (ours / the paper's) among the five, for
+    the tasks of one (profile, backend) group. A rank needs all five models on the task; else it is —."""
+    envs = [e for e in dict.fromkeys(c.env for c in cells) if e in PAPER_TABLE1]
+    models = list(PAPER_TABLE1["pendulum"]) + [m for m in REFERENCE_MODELS if any(c.model == m for c in cells)]
+    ours = {(c.model, c.env): c for c in cells}
+    best = best_models(cells)
+    profile, backend = cells[0].profile, cells[0].backend
+    returns: dict[tuple[str, str], tuple[str, bool]] = {}
+    ranks: dict[tuple[str, str], tuple[str, bool]] = {}
+    for env in envs:
+        paper = PAPER_TABLE1[env]
+        paper_best = max(paper.values())
+        for model in models:
+            c = ours.get((model, env))
+            returns[(model, f"{task_label(env)}, ours")] = (
+                (f"{_num(c.mean)} ± {_num(c.se)}", (model, env) in best) if c else ("—", False))
+            if model in paper:
+                mean, se = paper[model]
+                returns[(model, f"{task_label(env)}, paper")] = (f"{mean:.2f} ± {se:.2f}", paper[model] == paper_best)
+        learnt = {m: ours[(m, env)].mean for m in paper if (m, env) in ours}
+        for model in paper:
+            rank_ours = _rank(learnt, model) if len(learnt) == len(paper) else "—"
+            ranks[(model, env)] = (f"{rank_ours} / {_rank({m: v[0] for m, v in paper.items()}, model)}", False)
+    where = f"profile {profile}, backend {backend}"
+    columns = [f"{task_label(e)}, {who}" for e in envs for who in ("ours", "paper")]
+    return [
+        Table(title=f"Returns beside the paper's Table 1 ({where})",
+              note=f"{STATISTIC}; the paper's column is its Table 1 (PyBullet tasks, Gym's pendulum), its best "
+                   "model in bold", models=models, envs=columns, cells=returns),
+        Table(title=f"Ranking of the five models ({where})",
+              note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models have run",
+              models=list(PAPER_TABLE1["pendulum"]), envs=envs, cells=ranks),
+    ]
+
+
+def _rank(means: dict[str, float], model: str) -> int:
+    return 1 + sum(value > means[model] for value in means.values())
+
+
 def _num(value: float, *, sig: bool = False) -> str:
     if value is None or not math.isfinite(value):
         return "—"
@@ -171,18 +230,22 @@ def _seconds(seconds: float) -> str:
 # -- formats -------------------------------------------------------------------------------------------------------
 
 
-def render(cells: Sequence[CellSummary], fmt: str) -> str:
-    """All tables of `cells` in format `fmt` (one of FORMATS)."""
+def render(cells: Sequence[CellSummary], fmt: str, *, against_paper: bool = False) -> str:
+    """All tables of `cells` in format `fmt` (one of FORMATS); with `against_paper` (markdown or LaTeX) only the
+    comparison with the paper's Table 1 (`paper_comparison`)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown table format {fmt!r}; valid formats: {', '.join(FORMATS)}")
     if not cells:
         raise ValueError("no finished runs to tabulate")
+    if against_paper and fmt not in ("markdown", "latex"):
+        raise ValueError(f"the comparison with the paper is a markdown or latex table, not {fmt}")
     if fmt == "csv":
         return render_csv(cells)
     if fmt == "json":
         return render_json(cells)
     render_one = render_markdown if fmt == "markdown" else render_latex
-    return "\n".join(render_one(t) for group in group_cells(cells).values() for t in build_tables(group))
+    tables = paper_comparison if against_paper else build_tables
+    return "\n".join(render_one(t) for group in group_cells(cells).values() for t in tables(group))
 
 
 def render_markdown(table: Table) -> str:

@@ -16,6 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", default="markdown", choices=FORMATS, help="output format (default: markdown)")
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all, one section each)")
     parser.add_argument("--backend", default="all", help="only runs of this backend (default: all, one section each)")
+    parser.add_argument("--against-paper", action="store_true",
+                        help="only our returns beside the paper's Table 1, and the models' ranks in both "
+                             "(markdown or latex)")
     parser.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of standard output")
 
 
@@ -31,11 +34,11 @@ def main(args: argparse.Namespace) -> int:
             if not cells:
                 raise StoreError(no_finished_runs(store, profile, backend))
             several = superseded_configs(store, profile=profile, backend=backend)
-        text = render(cells, args.format)
+        text = render(cells, args.format, against_paper=args.against_paper)
         if several:
             print("mbrl-mujoco table: note: cells with finished runs of several configurations (the latest run of "
                   f"each is shown): {', '.join(several)}", file=sys.stderr)
-    except StoreError as err:
+    except (StoreError, ValueError) as err:
         print(f"mbrl-mujoco table: error: {err}", file=sys.stderr)
         return 2
     if args.out:

@@ -1,0 +1,43 @@
+"""The committed results are the project's own output: `table` on each committed store gives the committed files,
+and the README quotes the generated comparison with the paper, not numbers typed by hand."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+
+import pytest
+
+from mbrl_mujoco.cli import main as cli_main
+
+REPO = Path(__file__).resolve().parent.parent
+RESULTS = REPO / "results"
+PUBLISHED = [  # (folder = profile, file, extra table options), as in results/README.md
+    ("quick", "table.md", []),
+    ("quick", "table.json", ["--format", "json"]),
+    ("paper", "table.md", []),
+    ("paper", "table.json", ["--format", "json"]),
+    ("paper", "comparison.md", ["--against-paper"]),
+]
+
+
+def table(profile: str, *extra: str) -> str:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        assert cli_main(["table", "--profile", profile, "--results", str(RESULTS / profile / "results.db"), *extra]) == 0
+    return out.getvalue()
+
+
+@pytest.mark.parametrize("profile, name, extra", PUBLISHED, ids=[f"{p}/{n}" for p, n, _ in PUBLISHED])
+def test_committed_tables_are_the_table_command_on_the_committed_store(profile, name, extra):
+    assert (RESULTS / profile / name).read_text() == table(profile, *extra), (
+        f"results/{profile}/{name} is not what `table` gives on the committed store; regenerate it with the "
+        "commands in results/README.md")
+
+
+def test_readme_quotes_the_generated_comparison():
+    readme = (REPO / "README.md").read_text()
+    rows = [line for line in (RESULTS / "paper" / "comparison.md").read_text().splitlines() if line.startswith("| ")]
+    missing = [line for line in rows if line not in readme]
+    assert not missing, f"README.md lacks these rows of results/paper/comparison.md: {missing}"
