@@ -36,8 +36,16 @@ def test_committed_tables_are_the_table_command_on_the_committed_store(profile, 
         "commands in results/README.md")
 
 
-def test_readme_quotes_the_generated_comparison():
+def table_rows(text: str, title: str | None = None) -> list[str]:
+    """The rows of every markdown table in `text`, or of the one whose heading starts with `title`."""
+    if title is not None:
+        text = text.split(f"### {title}")[1].split("\n### ")[0]
+    return [line for line in text.splitlines() if line.startswith("| ")]
+
+
+def test_readme_quotes_the_generated_comparison_and_compute_times():
     readme = (REPO / "README.md").read_text()
-    rows = [line for line in (RESULTS / "paper" / "comparison.md").read_text().splitlines() if line.startswith("| ")]
+    paper = RESULTS / "paper"
+    rows = table_rows((paper / "comparison.md").read_text()) + table_rows((paper / "table.md").read_text(), "Compute time")
     missing = [line for line in rows if line not in readme]
-    assert not missing, f"README.md lacks these rows of results/paper/comparison.md: {missing}"
+    assert not missing, f"README.md lacks these rows of results/paper/comparison.md and table.md: {missing}"
