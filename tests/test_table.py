@@ -240,16 +240,26 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
     assert rows["Oracle (simulator)"][1] == "—"
     assert "| Deterministic NN | — / 5 | — / 5 |" in text  # ranks need all five models on the task
 
+    def five_models(path, gp_seeds):
+        means = {"det_nn": -30.0, "det_ensemble": -20.0, "concrete_dropout": -40.0, "anchored_ensemble": -10.0,
+                 "gp": -25.0}
+        with ResultsStore(path) as store:
+            for model, value in means.items():
+                seeds = gp_seeds if model == "gp" else [0, 1]
+                cell = {"env": "reacher", "model": model, "backend": "mujoco", "profile": "paper"}
+                run = store.start_run(cell=cell, config={**cell, "seeds": seeds}, seeds=seeds)
+                for e in range(2):
+                    store.add_episode(run, seeds, EpisodeEvent(e, np.array([value - 1, value + 1][:len(seeds)])),
+                                      wall_s=1.0)
+                store.finish_run(run)
+        return table(path, "markdown", "--against-paper")
+
+    # the GP's seeds run separately and one is still missing: flagged, and no ranks yet
+    partial = five_models(tmp_path / "partial.db", [0])
+    assert "| Gaussian Process | -26.00 ± 0.00 (1 of 2 seeds) | -31.80 ± 0.36 |" in partial
+    assert "| Anchored Ensembling | — / 4 |" in partial
     full = tmp_path / "full.db"
-    means = {"det_nn": -30.0, "det_ensemble": -20.0, "concrete_dropout": -40.0, "anchored_ensemble": -10.0, "gp": -25.0}
-    with ResultsStore(full) as store:
-        for model, value in means.items():
-            cell = {"env": "reacher", "model": model, "backend": "mujoco", "profile": "paper"}
-            run = store.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
-            for e in range(2):
-                store.add_episode(run, [0, 1], EpisodeEvent(e, np.array([value - 1, value + 1])), wall_s=1.0)
-            store.finish_run(run)
-    ranks = table(full, "markdown", "--against-paper").split("### Ranking")[1]
+    ranks = five_models(full, [0, 1]).split("### Ranking")[1]
     # ours: anchored 1, ensemble 2, gp 3, det_nn 4, dropout 5; the paper's reacher: dropout 1, gp 2, ensemble 3, ...
     for line in ["| Anchored Ensembling | 1 / 4 |", "| Deterministic Ensemble | 2 / 3 |", "| Gaussian Process | 3 / 2 |",
                  "| Deterministic NN | 4 / 5 |", "| Concrete Dropout NN | 5 / 1 |"]:

@@ -138,7 +138,7 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     tables = [
         table("Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
               + ", ".join(f"{task_label(e)} {c.n_episodes}×{c.n_seeds}" for e, c in first.items()),
-              lambda c: f"{_num(c.mean)} ± {_num(c.se)}", best),
+              lambda c: _mean_se(c, cells), best),
         table("Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
               "percentile bootstrap interval of their mean (scipy.stats.bootstrap, 10000 resamples)",
               lambda c: f"± {_num(c.se_seed)} [{_num(c.ci_low)}, {_num(c.ci_high)}]"),
@@ -178,12 +178,12 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
         paper_best = max(paper.values())
         for model in models:
             c = ours.get((model, env))
-            returns[(model, f"{task_label(env)}, ours")] = (
-                (f"{_num(c.mean)} ± {_num(c.se)}", (model, env) in best) if c else ("—", False))
+            returns[(model, f"{task_label(env)}, ours")] = (_mean_se(c, cells), (model, env) in best) if c else ("—", False)
             if model in paper:
                 mean, se = paper[model]
                 returns[(model, f"{task_label(env)}, paper")] = (f"{mean:.2f} ± {se:.2f}", paper[model] == paper_best)
-        learnt = {m: ours[(m, env)].mean for m in paper if (m, env) in ours}
+        full = max(c.n_seeds for c in cells if c.env == env)
+        learnt = {m: ours[(m, env)].mean for m in paper if (m, env) in ours and ours[(m, env)].n_seeds == full}
         for model in paper:
             rank_ours = _rank(learnt, model) if len(learnt) == len(paper) else "—"
             ranks[(model, env)] = (f"{rank_ours} / {_rank({m: v[0] for m, v in paper.items()}, model)}", False)
@@ -194,9 +194,18 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
               note=f"{STATISTIC}; the paper's column is its Table 1 (PyBullet tasks, Gym's pendulum), its best "
                    "model in bold", models=models, envs=columns, cells=returns),
         Table(title=f"Ranking of the five models ({where})",
-              note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models have run",
+              note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models have run on "
+                   "all the task's seeds",
               models=list(PAPER_TABLE1["pendulum"]), envs=envs, cells=ranks),
     ]
+
+
+def _mean_se(cell: CellSummary, cells: Sequence[CellSummary]) -> str:
+    """'mean ± se', flagged with its seed count where the cell has fewer seeds than others on its task (its seeds
+    run separately and not all finished yet)."""
+    text = f"{_num(cell.mean)} ± {_num(cell.se)}"
+    full = max(c.n_seeds for c in cells if c.env == cell.env)
+    return text if cell.n_seeds == full else f"{text} ({cell.n_seeds} of {full} seeds)"
 
 
 def _rank(means: dict[str, float], model: str) -> int:
