@@ -12,3 +12,30 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture
+def second_fit_diverges(monkeypatch):
+    """Make every model the loop builds raise ModelDiverged on its second fit (the first, after the random
+    episode, succeeds). Yields the message the error carries."""
+    import mbrl_mujoco.loop as loop
+    from mbrl_mujoco.models.base import ModelDiverged
+
+    message = "loss became NaN in epoch 3"
+    real_build = loop.build_model
+
+    def build(config, task, generators):
+        model = real_build(config, task, generators)
+        fits = []
+
+        def fit(inputs, targets):
+            fits.append(1)
+            if len(fits) == 2:
+                raise ModelDiverged(message)
+            return type(model).fit(model, inputs, targets)
+
+        model.fit = fit
+        return model
+
+    monkeypatch.setattr(loop, "build_model", build)
+    return message

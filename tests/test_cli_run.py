@@ -21,7 +21,6 @@ from mbrl_mujoco.config import (
     override_keys,
     resolve_config,
 )
-from mbrl_mujoco.models.base import ModelDiverged
 from mbrl_mujoco.results import ResultsStore
 
 SMALL = ["--profile", "quick", "--episodes", "2", "--n-seeds", "2", "--set", "planner.n_sequences=20",
@@ -113,31 +112,15 @@ def test_same_command_twice_same_numbers(capsys, tmp_path):
         assert "one_step_mse" in first.diagnostics and "planning" in first.timing
 
 
-def test_diverging_model_marks_the_run_failed_and_keeps_its_episodes(capsys, tmp_path, monkeypatch):
-    real_build = loop.build_model
-
-    def build(config, task, generators):
-        model = real_build(config, task, generators)
-        calls = []
-
-        def fit(inputs, targets):
-            calls.append(1)
-            if len(calls) == 2:
-                raise ModelDiverged("non-finite loss in epoch 2")
-            return type(model).fit(model, inputs, targets)
-
-        model.fit = fit
-        return model
-
-    monkeypatch.setattr(loop, "build_model", build)
+def test_diverging_model_marks_the_run_failed_and_keeps_its_episodes(capsys, tmp_path, second_fit_diverges):
     store_path = tmp_path / "r.db"
     argv = ["--env", "pendulum", "--model", "det_nn", "--results", str(store_path), *SMALL, "--episodes", "4"]
     code, _, err = run(argv, capsys)
     assert code == 1
-    assert "ModelDiverged: non-finite loss in epoch 2" in err
+    assert f"ModelDiverged: {second_fit_diverges}" in err
     with ResultsStore(store_path, readonly=True) as store:
         (record,) = store.runs()
-        assert record.status == "failed" and "ModelDiverged" in record.error and "non-finite loss" in record.error
+        assert record.status == "failed" and "ModelDiverged" in record.error and second_fit_diverges in record.error
         episodes = store.episodes(record.id)
         assert episodes.returns.shape == (2, 2)  # episodes 0 and 1 were stored before the second fit failed
         assert np.isfinite(episodes.returns).all()

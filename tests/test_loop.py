@@ -200,23 +200,7 @@ def test_same_config_same_numbers():
     assert config_hash(config) == config_hash(dataclasses.replace(config))
 
 
-def test_diverging_model_fails_the_run_and_keeps_the_reported_episodes(monkeypatch):
-    real_build = loop.build_model
-
-    def build(config, task, generators):
-        model = real_build(config, task, generators)
-        fits = []
-
-        def fit(inputs, targets):
-            fits.append(1)
-            if len(fits) == 2:
-                raise ModelDiverged("loss became NaN in epoch 3")
-            return type(model).fit(model, inputs, targets)
-
-        model.fit = fit
-        return model
-
-    monkeypatch.setattr(loop, "build_model", build)
+def test_diverging_model_fails_the_run_and_keeps_the_reported_episodes(second_fit_diverges):
     recorder = Recorder()
     with pytest.raises(ModelDiverged, match="NaN"):
         run_cell(small(episodes=4), [recorder])

@@ -75,3 +75,10 @@ class BatchedSim(abc.ABC):
         if not np.isfinite(actions).all():
             raise ValueError("actions contain NaN or infinite values; they must be finite")
         return np.clip(actions, self.task.act_low, self.task.act_high)
+
+    def check_rollout(self, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Validated `rollout` arguments: state rows `(B × nstate)` and clipped actions `(B × H × act_dim)`."""
+        states = self.check_states(states)
+        if np.ndim(actions) != 3:
+            raise ValueError(f"actions must have shape (B, H, {self.task.act_dim}), got {np.shape(actions)}")
+        return states, self.check_actions(actions, (states.shape[0], np.shape(actions)[1]))

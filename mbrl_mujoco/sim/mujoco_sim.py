@@ -150,12 +150,8 @@ class MujocoSim(BatchedSim):
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Observations `(B × H × obs_dim)` after each control step from state rows `states (B × nstate)` (as
         `get_state()` gives them) under `actions (B × H × act_dim)`, clipped to the box; the copies are untouched."""
-        states = self.check_states(states)
-        batch = states.shape[0]
-        if np.ndim(actions) != 3:
-            raise ValueError(f"actions must have shape (B, H, {self.task.act_dim}), got {np.shape(actions)}")
-        horizon = np.shape(actions)[1]
-        actions = self.check_actions(actions, (batch, horizon))
+        states, actions = self.check_rollout(states, actions)
+        batch, horizon = actions.shape[:2]
         if batch == 0 or horizon == 0:
             return np.empty((batch, horizon, self.task.obs_dim))
         if self.task.post_step is not None and not self._constraint_free:

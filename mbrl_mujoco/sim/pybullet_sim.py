@@ -521,12 +521,8 @@ class PybulletSim(BatchedSim):
         """Observations `(B × H × obs_dim)` after each control step from state rows `states (B × nstate)` under
         `actions (B × H × act_dim)`, clipped to the box; the copies are untouched. A Python loop over B on one
         scratch client (PyBullet has no batched stepping)."""
-        states = self.check_states(states)
-        batch = states.shape[0]
-        if np.ndim(actions) != 3:
-            raise ValueError(f"actions must have shape (B, H, {self.task.act_dim}), got {np.shape(actions)}")
-        horizon = np.shape(actions)[1]
-        actions = self.check_actions(actions, (batch, horizon))
+        states, actions = self.check_rollout(states, actions)
+        batch, horizon = actions.shape[:2]
         if self._scratch is None:
             self._scratch = _World(self.pb, self.physics)
             self._clients.append(self._scratch)
