@@ -114,13 +114,16 @@ def _is_alive_elsewhere(run: RunRecord) -> bool:
 
 
 def _is_our_command(pid: int) -> bool:
-    """Whether `pid` is an mbrl-mujoco process (a pid reused by an unrelated program does not block a resume)."""
+    """Whether `pid` runs mbrl-mujoco: the console script (`.../mbrl-mujoco ...`, its own argv[0] or the script
+    its interpreter runs) or `python -m mbrl_mujoco ...`. A pid reused by an unrelated program, even one whose
+    arguments mention the project, does not block a resume."""
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as f:
-            cmdline = f.read().replace(b"\0", b" ")
+            args = f.read().split(b"\0")
     except OSError:
         return True  # no /proc: assume the worst
-    return b"mbrl" in cmdline
+    return (any(os.path.basename(arg) == b"mbrl-mujoco" for arg in args[:2])
+            or any(a == b"-m" and b == b"mbrl_mujoco" for a, b in zip(args, args[1:])))
 
 
 # -- messages from workers to the driver ---------------------------------------------------------------------------

@@ -356,24 +356,30 @@ def test_bad_override_fails_before_any_work(tmp_path, capsys):
 def test_a_live_writer_blocks_a_second_bench(tmp_path):
     db = tmp_path / "r.db"
     cell = _cells(["pendulum"], ["det_nn"])[0]
-    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"], env=fake_env())
+    sleep = "import time; time.sleep(30)"
+    other = subprocess.Popen([sys.executable, "-c", sleep, "/home/me/mbrl-mujoco/notes.txt"], env=fake_env())
     try:
         with ResultsStore(db) as store:
             run_id = store.start_run(cell=cell.key, config=cell.config_dict, seeds=cell.seeds, config_hash=cell.config_hash)
             store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (other.pid, run_id))
-            # the other pid is a python process but not an mbrl-mujoco one: a reused pid does not block
+            # the other pid is a python process that mentions the project but does not run it: a reused pid
             assert grid.schedule(store, [cell]).to_run == [cell]
             store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (os.getpid(), run_id))
             assert grid.schedule(store, [cell]).to_run == [cell]  # our own pid: a leftover, not a live writer
-        live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", "mbrl-mujoco", "bench"])
-        try:
-            with ResultsStore(db) as store:
-                store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (live.pid, run_id))
-                with pytest.raises(StoreError, match=f"being written by another process \\(pid {live.pid}"):
-                    grid.schedule(store, [cell])
-        finally:
-            live.kill()
-            live.wait()
+        script = tmp_path / "bin" / "mbrl-mujoco"  # what the console script's command line looks like
+        script.parent.mkdir()
+        script.write_text(sleep)
+        # the console script, and (with -c standing in for the module) `python -m mbrl_mujoco`
+        for argv in ([sys.executable, str(script), "bench"], [sys.executable, "-c", sleep, "-m", "mbrl_mujoco"]):
+            live = subprocess.Popen(argv)
+            try:
+                with ResultsStore(db) as store:
+                    store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (live.pid, run_id))
+                    with pytest.raises(StoreError, match=f"being written by another process \\(pid {live.pid}"):
+                        grid.schedule(store, [cell])
+            finally:
+                live.kill()
+                live.wait()
     finally:
         other.kill()
         other.wait()

@@ -95,3 +95,5 @@ def test_env_filter_and_bad_input(figures, capsys):
     assert "no finished runs" in capsys.readouterr().err
     assert cli_main(["plot", "--results", str(figures / "nope.db"), "--out", str(out)]) == 2
     assert "does not exist" in capsys.readouterr().err
+    assert cli_main(["plot", "--results", str(figures / "r.db"), "--out", str(figures / "r.db")]) == 2
+    assert "is a file; give a folder for the figures" in capsys.readouterr().err

@@ -220,14 +220,28 @@ def test_filters_and_empty_store(store_path, tmp_path, capsys):
 
 
 def test_table_opens_the_store_read_only(store_path):
-    store_path.chmod(0o444)
-    try:
-        with ResultsStore(store_path, readonly=True) as store:
-            with pytest.raises(Exception, match="read-only"):
-                store.delete_runs([1])
-            assert len(summarize(store)) == len(KNOWN)
-    finally:
-        store_path.chmod(0o644)
+    with ResultsStore(store_path, readonly=True) as store:
+        with pytest.raises(StoreError, match="was opened read-only"):
+            store.delete_runs([1])
+        assert len(summarize(store)) == len(KNOWN)
+
+
+def test_out_writes_the_table_and_never_overwrites_a_store(store_path, tmp_path, capsys):
+    out = tmp_path / "table.md"
+    assert cli_main(["table", "--results", str(store_path), "--out", str(out)]) == 0
+    assert out.read_text() == table(store_path, "markdown") and capsys.readouterr().out == ""
+    before = store_path.read_bytes()
+    other = tmp_path / "other.db"
+    other.write_bytes(before)
+    for target, message in [
+        (store_path, "is an SQLite file (a results store?); refusing to overwrite it"),
+        (other, "is an SQLite file"),
+        (tmp_path / "missing" / "t.md", f"folder {tmp_path / 'missing'} does not exist"),
+        (tmp_path, "is a folder; give a file name"),
+    ]:
+        assert cli_main(["table", "--results", str(store_path), "--out", str(target)]) == 2
+        assert message in capsys.readouterr().err
+    assert store_path.read_bytes() == before and other.read_bytes() == before
 
 
 def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_path, tmp_path, capsys):

@@ -39,6 +39,8 @@ def main(args: argparse.Namespace) -> int:
                 raise StoreError(no_finished_runs(store, profile, backend)
                                  + (f" (looked for task {args.env})" if args.env else ""))
         out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out} is a file; give a folder for the figures")
         out.mkdir(parents=True, exist_ok=True)
         if not os.access(out, os.W_OK):
             raise StoreError(f"cannot write figures: folder {out} is not writable")

@@ -29,6 +29,7 @@ def main(args: argparse.Namespace) -> int:
     profile = None if args.profile == "all" else args.profile
     backend = None if args.backend == "all" else args.backend
     try:
+        out = check_out(args.out) if args.out else None
         with ResultsStore(args.results, readonly=True) as store:
             cells = summarize(store, profile=profile, backend=backend)
             if not cells:
@@ -41,11 +42,31 @@ def main(args: argparse.Namespace) -> int:
     except (StoreError, ValueError) as err:
         print(f"mbrl-mujoco table: error: {err}", file=sys.stderr)
         return 2
-    if args.out:
-        Path(args.out).write_text(text)
-    else:
+    if out is None:
         sys.stdout.write(text)
+        return 0
+    try:
+        out.write_text(text)
+    except OSError as err:
+        print(f"mbrl-mujoco table: error: cannot write {out}: {err.strerror}", file=sys.stderr)
+        return 2
     return 0
+
+
+def check_out(path: str) -> Path:
+    """The `--out` file, refused before any work if its folder is missing or if it is a results store (or any
+    SQLite file), which writing the table would destroy."""
+    out = Path(path)
+    if not out.parent.is_dir():
+        raise ValueError(f"--out {path}: folder {out.parent} does not exist")
+    if out.is_dir():
+        raise ValueError(f"--out {path} is a folder; give a file name")
+    if out.is_file():
+        with open(out, "rb") as f:
+            if f.read(16) == b"SQLite format 3\x00":
+                raise ValueError(f"--out {path} is an SQLite file (a results store?); refusing to overwrite it "
+                                 "with the table")
+    return out
 
 
 def no_finished_runs(store, profile: str | None, backend: str | None) -> str:
