@@ -358,6 +358,7 @@ def test_cli_refuses_bad_record_options_before_the_run(tmp_path, capsys, extra, 
     argv = QUICK + ["--results", str(tmp_path / "results.db")] + [a.format(tmp=tmp_path) for a in extra]
     assert re.search(message, _cli_error(argv, capsys))
     assert not list(tmp_path.glob("*.rrd")), "no recording was started"
+    assert not (tmp_path / "results.db").exists(), "no results store was created"
 
 
 def test_cli_records_the_chosen_seeds_last_episode(tmp_path, task):

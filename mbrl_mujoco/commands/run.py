@@ -91,8 +91,13 @@ class _Collect(BaseObserver):
 def _store_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> Observer | None:
     if args.no_store:
         return None
-    from mbrl_mujoco.results import StoreWriter
+    from mbrl_mujoco.results import ResultsStore, StoreError, StoreWriter
 
+    try:
+        args.results.parent.mkdir(parents=True, exist_ok=True)
+        context["store"] = ResultsStore(args.results)
+    except (StoreError, OSError) as err:
+        args.run_parser.error(f"cannot use results store {args.results}: {err}")
     return StoreWriter(context["store"], config_to_dict(config), config.seeds, config_hash=config_hash(config))
 
 
@@ -104,7 +109,8 @@ ObserverFactory = Callable[[argparse.Namespace, RunConfig, dict], "Observer | No
 OBSERVER_FACTORIES: list[ObserverFactory] = [_store_observer, _progress_observer, record_observer]
 """What the run reports to, each built from the arguments (None: not wanted). A new observer (e.g. a rerun recorder
 for `--record PATH.rrd`) is one ARGUMENT_HOOKS entry adding its flag plus one factory here. `context` holds what
-main() opened before the run (the store, under "store")."""
+the factories opened (the store, under "store"), for main() to close. They are built last to first, so that every
+check of the arguments runs before the store file is created."""
 ARGUMENT_HOOKS: list[Callable[[argparse.ArgumentParser], None]] = [add_record_arguments]
 
 
@@ -115,14 +121,8 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as err:
         parser.error(str(err))  # exits with status 2 before any work
     context: dict = {}
-    if not args.no_store:
-        from mbrl_mujoco.results import ResultsStore, StoreError
-
-        try:
-            args.results.parent.mkdir(parents=True, exist_ok=True)
-            context["store"] = ResultsStore(args.results)
-        except (StoreError, OSError) as err:
-            parser.error(f"cannot use results store {args.results}: {err}")
+    built = [factory(args, config, context) for factory in reversed(OBSERVER_FACTORIES)]
+    observers = [o for o in reversed(built) if o is not None]
     if args.threads is not None:
         import torch
 
@@ -131,7 +131,6 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.loop import run_cell
 
     collect = _Collect()
-    observers = [o for factory in OBSERVER_FACTORIES if (o := factory(args, config, context)) is not None]
     try:
         run_cell(config, [*observers, collect])
     except KeyboardInterrupt:
