@@ -162,6 +162,35 @@ def test_events_returns_and_diagnostics():
     assert (later_diag["train_epochs"] >= 1).all()
 
 
+def test_exploring_seeds_execute_the_explorers_action(monkeypatch):
+    """ε = 0.5: on each step the seeds whose coin came up execute the information-gain action, the others the
+    plan's first action; ε = 0: no seed explores after the random episode."""
+    real_call, proposed = loop.Explorer.__call__, []
+
+    def call(self, obs, explore):
+        action = real_call(self, obs, explore)
+        proposed.append(None if action is None else action.numpy().copy())
+        return action
+
+    monkeypatch.setattr(loop.Explorer, "__call__", call)
+    recorder = Recorder(wants_steps=True)
+    run_cell(small(model="det_ensemble", episodes=2, **{"planner.epsilon": "0.5"}), [recorder])
+    later = recorder.steps[200:]
+    assert len(proposed) == len(later) == 200
+    mixed = 0
+    for event, action in zip(later, proposed):
+        assert (action is None) == (not event.explored.any())
+        if action is not None:
+            np.testing.assert_allclose(event.action[event.explored], action[event.explored], rtol=1e-6)
+            mixed += not event.explored.all()
+        np.testing.assert_allclose(event.action[~event.explored], event.plan.actions[~event.explored, 0])
+    assert 0.3 < np.mean([e.explored for e in later]) < 0.7 and mixed > 10
+
+    recorder = Recorder(wants_steps=True)
+    run_cell(small(model="det_ensemble", episodes=2, **{"planner.epsilon": "0"}), [recorder])
+    assert not any(e.explored.any() for e in recorder.steps[200:])
+
+
 def test_probabilistic_model_reports_calibration():
     recorder = Recorder(wants_steps=True)
     run_cell(small(model="det_ensemble", episodes=2, seeds=(0,)), [recorder])

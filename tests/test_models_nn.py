@@ -3,6 +3,8 @@ rate and heteroscedastic noise, the prediction paths, standardisation, and the r
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -217,12 +219,14 @@ def test_imagine_rolls_out_the_mean_for_a_task(name):
     report = model.fit(torch.randn(2, 64, d + a, generator=g), torch.randn(2, 64, d, generator=g) * 0.1)
     assert report.epochs.shape[0] == 2
     obs, actions = torch.randn(2, d, generator=g), torch.rand(2, 10, 5, a, generator=g)
+    states = [gen.get_state() for gen in model.generators]  # concrete dropout's masks come from them
     predicted = model.imagine(obs, actions)
     assert predicted.shape == (2, 10, 5, d) and predicted.dtype == torch.float32
     assert torch.isfinite(predicted).all()
+    for gen, state in zip(model.generators, states):
+        gen.set_state(state)
     first = obs[:, None] + model.predict(torch.cat([obs[:, None].expand(-1, 10, -1), actions[:, :, 0]], -1), variance=False).mean
-    if name != "concrete_dropout":  # its masks differ from call to call
-        torch.testing.assert_close(predicted[:, :, 0], first)
+    torch.testing.assert_close(predicted[:, :, 0], first)
 
 
 def test_paper_sizes_build():
@@ -235,3 +239,91 @@ def test_paper_sizes_build():
     assert model.dropout_rates.shape == (1, layers + 2)
     assert torch.allclose(model.dropout_rates, torch.tensor(0.1))
     assert model.predict(torch.zeros(1, 3, 23)).mean.shape == (1, 3, 17)
+
+
+# --- the Bayesian losses and concrete dropout's fast path, against their formulas --------------------------------
+
+
+def _perturbed(model, seed=3):
+    """`model` with every trainable tensor moved by N(0, 0.1²), so that penalties are not zero."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.1 * torch.randn(p.shape, generator=g, dtype=p.dtype))
+    return model
+
+
+def test_anchored_objective_is_mse_plus_the_anchor_penalty():
+    """MSE + Σ_l Γ_l ‖θ_l − θ_anc,l‖² / N per member, Γ_l = 1e-3 / σ²_l, σ² = 20 / in_dim for the first layer and
+    1 / fan_in after; each member starts at its anchor."""
+    in_dim, hidden, members = 3, (7, 5), 4
+    config = ModelConfig("anchored_ensemble", hidden=hidden, members=members)
+    model = model_class("anchored_ensemble")(in_dim=in_dim, out_dim=2, config=config,
+                                             generators=[torch.Generator().manual_seed(s) for s in (0, 1)], dtype=F64)
+    for p, anchor in zip(model.parameters(), model.anchors):
+        assert torch.equal(p.detach(), anchor)
+    _perturbed(model)
+    model.n_data = 40
+    g = torch.Generator().manual_seed(0)
+    x, y = torch.randn(2, 9, in_dim, generator=g, dtype=F64), torch.randn(2, 9, 2, generator=g, dtype=F64)
+    with torch.no_grad():
+        got = model.objective(x, y, torch.ones(2 * members, dtype=torch.bool))
+    fan_ins = [in_dim, *hidden]
+    for s in range(2):
+        for e in range(members):
+            k = s * members + e
+            h = x[s]
+            for layer, (w, b) in enumerate(zip(model.weights, model.biases)):
+                h = h @ w[k] + b[k]
+                h = torch.relu(h) if layer < len(hidden) else h
+            mse = ((h - y[s]) ** 2).sum(dim=1).mean()
+            penalty = 0.0
+            for layer, fan_in in enumerate(fan_ins):
+                var = 20.0 / in_dim if layer == 0 else 1.0 / fan_in
+                for params, anchors in ((model.weights, model.anchors[:3]), (model.biases, model.anchors[3:])):
+                    penalty += 1e-3 / var * ((params[layer][k] - anchors[layer][k]) ** 2).sum()
+            torch.testing.assert_close(got[k], mse + penalty / 40)
+
+
+def test_concrete_dropout_regulariser_by_hand():
+    """Σ over dropout layers of l²/N · ‖W‖² / (1 − p) + 2/N · fan_in · (p log p + (1 − p) log(1 − p))."""
+    config = ModelConfig("concrete_dropout", hidden=(6, 4))
+    model = model_class("concrete_dropout")(in_dim=3, out_dim=2, config=config,
+                                            generators=[torch.Generator().manual_seed(s) for s in (0, 1)], dtype=F64)
+    _perturbed(model)
+    model.n_data = 50
+    with torch.no_grad():
+        got = model.regularizer()
+    for s in range(2):
+        expected = 0.0
+        for layer, w in enumerate(model.weights):  # hidden layers, mean head, log-variance head
+            p = torch.sigmoid(model.p_logit[s, layer]).item()
+            fan_in = w.shape[1]
+            expected += 1e-8 / 50 * (w[s] ** 2).sum().item() / (1 - p)
+            expected += 2 / 50 * fan_in * (p * math.log(p) + (1 - p) * math.log(1 - p))
+        assert math.isclose(got[s].item(), expected, rel_tol=1e-12)
+
+
+@pytest.mark.parametrize("passes", [None, 4])
+@pytest.mark.parametrize("variance", [False, True])
+def test_concrete_dropout_in_place_path_equals_the_training_formula(passes, variance):
+    """The no-grad forward (masks computed in place, 1/(1 − p) moved onto the weights) gives the training path's
+    numbers from the same random draws, per row and per pass, on both sides of the weights/activations switch."""
+    config = ModelConfig("concrete_dropout", hidden=(8, 8))
+    model = model_class("concrete_dropout")(in_dim=3, out_dim=2, config=config,
+                                            generators=[torch.Generator().manual_seed(s) for s in (0, 1)], dtype=F64)
+    _perturbed(model)
+    for rows in (4, 40):  # fewer and more rows than the layers' widths
+        x = torch.randn(2, rows, 3, generator=torch.Generator().manual_seed(rows), dtype=F64)
+        states = [g.get_state() for g in model.generators]
+        with torch.no_grad():
+            fast = model.forward(x, [True, False], variance=variance, passes=passes)
+        for g, state in zip(model.generators, states):
+            g.set_state(state)
+        with torch.enable_grad():
+            slow = model.forward(x, [True, False], variance=variance, passes=passes)
+        torch.testing.assert_close(fast[0], slow[0].detach())
+        assert (fast[1] is None) == (not variance)
+        if variance:
+            torch.testing.assert_close(fast[1], slow[1].detach())
+        torch.testing.assert_close(x, torch.randn(2, rows, 3, generator=torch.Generator().manual_seed(rows), dtype=F64))
