@@ -23,6 +23,7 @@ import os
 import socket
 import sqlite3
 import subprocess
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass
@@ -162,6 +163,17 @@ class RunEpisodes:
     diagnostics: dict[str, np.ndarray]
 
 
+def write_error(folder: str | os.PathLike) -> str | None:
+    """Why a new file cannot be created in `folder`, or None. A real write, since permission bits say nothing for
+    root or on read-only file systems."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        return err.strerror or str(err)
+    return None
+
+
 class ResultsStore:
     """A results store file: created when missing (unless read-only), else checked to be ours and of our version.
 
@@ -203,8 +215,8 @@ class ResultsStore:
             conn = self._connect(str(path))
             self._check(conn)
         else:
-            if not os.access(folder, os.W_OK | os.X_OK):
-                raise StoreError(f"cannot create results store {path}: folder {folder} is not writable")
+            if (why := write_error(folder)) is not None:
+                raise StoreError(f"cannot create results store {path}: folder {folder} is not writable ({why})")
             conn = self._connect(str(path))
             try:
                 with conn:

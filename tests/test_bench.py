@@ -304,16 +304,9 @@ def test_bad_store_paths_fail_before_any_work(tmp_path, capsys):
     assert f"folder {tmp_path / 'missing'} does not exist" in capsys.readouterr().err
     assert not (tmp_path / "missing").exists()
 
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        if os.access(locked, os.W_OK):
-            pytest.skip("running as a user who can write anywhere")
-        assert cli_main(argv(locked / "r.db")) == 2
-        assert "is not writable" in capsys.readouterr().err
-    finally:
-        locked.chmod(0o700)
+    # /proc refuses new files even to root, where permission bits would not
+    assert cli_main(argv(Path("/proc") / "r.db")) == 2
+    assert "is not writable" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("kind", ["corrupt", "foreign", "version", "empty"])

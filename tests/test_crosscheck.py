@@ -70,11 +70,13 @@ def test_cli_table(capsys):
     assert "| cos_theta" in out and "random-policy returns" in out and "| pendulum | pybullet | 2 " in out
 
 
-def test_cli_rejects_bad_arguments():
+def test_cli_rejects_bad_arguments(capsys):
     with pytest.raises(SystemExit):
         main(["crosscheck", "--env", "cartpole"])
+    assert "invalid choice: 'cartpole'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["crosscheck", "--episodes", "0"])
+    assert "--episodes: expected a positive integer, got 0" in capsys.readouterr().err
 
 
 def test_cli_without_pybullet_says_how_to_install(monkeypatch, capsys):

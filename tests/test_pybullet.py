@@ -292,6 +292,6 @@ def test_run_without_pybullet_fails_with_the_install_command(monkeypatch, capsys
     from mbrl_mujoco.cli import main
 
     monkeypatch.setitem(sys.modules, "pybullet", None)
-    assert main(["run", "--model", "det_nn", "--backend", "pybullet", "--no-store", *_TINY_RUN]) != 0
-    captured = capsys.readouterr()
-    assert 'pip install "mbrl-mujoco[pybullet]"' in captured.out + captured.err
+    assert main(["run", "--model", "det_nn", "--backend", "pybullet", "--no-store", *_TINY_RUN]) == 1
+    err = capsys.readouterr().err
+    assert "run failed after 0 episodes" in err and 'pip install "mbrl-mujoco[pybullet]"' in err

@@ -139,5 +139,10 @@ def test_statistics_by_hand():
     assert se == pytest.approx(np.sqrt(((returns - 4.0) ** 2).sum() / 5) / np.sqrt(6))
     se_seed, low, high, std = seed_statistics(returns)
     assert std == pytest.approx(np.std([2.0, 6.0], ddof=1)) and se_seed == pytest.approx(std / np.sqrt(2))
-    assert 2.0 <= low <= high <= 6.0
+    assert (low, high) == (2.0, 6.0)  # resampled means of two seeds are 2, 4 or 6 (¼, ½, ¼): the 2.5/97.5 % points
+    per_seed = np.random.default_rng(1).normal(size=12)
+    _, low, high, _ = seed_statistics(per_seed[:, None])
+    draws = np.random.default_rng(0).choice(per_seed, size=(20000, 12)).mean(axis=1)  # a percentile bootstrap by hand
+    assert low == pytest.approx(np.quantile(draws, 0.025), abs=0.03)
+    assert high == pytest.approx(np.quantile(draws, 0.975), abs=0.03)
     assert all(np.isnan(seed_statistics(returns[:1])))

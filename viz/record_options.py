@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -62,14 +61,17 @@ def check_record_path(path: str | os.PathLike) -> Path:
         raise ValueError(f"--record {str(path)!r}: the folder {str(folder)!r} does not exist")
     if path.is_dir():
         raise ValueError(f"--record {str(path)!r} is a folder; give a file name ending in .rrd")
-    try:  # a real write, since permission bits say nothing for root or on read-only file systems
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-        if path.exists():
+    from mbrl_mujoco.results import write_error
+
+    why = write_error(folder)
+    if why is None and path.exists():
+        try:
             with open(path, "ab"):
                 pass
-    except OSError as err:
-        raise ValueError(f"--record {str(path)!r} cannot be written: {err.strerror or err}") from None
+        except OSError as err:
+            why = err.strerror or str(err)
+    if why is not None:
+        raise ValueError(f"--record {str(path)!r} cannot be written: {why}")
     return path
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.commands.bench import parse_names
     from mbrl_mujoco.commands.table import no_finished_runs
-    from mbrl_mujoco.results import ResultsStore, StoreError, summarize
+    from mbrl_mujoco.results import ResultsStore, StoreError, summarize, write_error
     from mbrl_mujoco.tasks import TASK_NAMES
     from mbrl_mujoco.viz.plots import FIGURE_FORMATS, write_figures
     from mbrl_mujoco.viz.tables import group_cells
@@ -42,8 +41,8 @@ def main(args: argparse.Namespace) -> int:
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} is a file; give a folder for the figures")
         out.mkdir(parents=True, exist_ok=True)
-        if not os.access(out, os.W_OK):
-            raise StoreError(f"cannot write figures: folder {out} is not writable")
+        if (why := write_error(out)) is not None:
+            raise StoreError(f"cannot write figures: folder {out} is not writable ({why})")
     except (ValueError, StoreError) as err:
         print(f"mbrl-mujoco plot: error: {err}", file=sys.stderr)
         return 2
