@@ -282,12 +282,18 @@ def _finished_one_and_midway_through_another(db: Path) -> bool:
         ("--models", "det_nn,bnn", "unknown model 'bnn'; valid models: " + ", ".join(MODEL_NAMES)),
         ("--envs", " , ", "the list of tasks is empty"),
         ("--models", "", "the list of models is empty"),
+        ("--n-seeds", "0", "--n-seeds must be at least 1, got 0"),
+        ("--workers", "-1", "--workers must be 0 (run in this process) or more, got -1"),
+        ("--threads", "0", "--threads must be at least 1, got 0"),
     ],
 )
-def test_bad_lists_fail_before_any_work(tmp_path, capsys, option, value, message):
+def test_bad_options_fail_before_any_work(tmp_path, capsys, option, value, message):
     db = tmp_path / "r.db"
     argv = bench_args(db, "--cell-runner", "test_bench:fake_runner")
-    argv[argv.index(option) + 1] = value
+    if option in argv:
+        argv[argv.index(option) + 1] = value
+    else:
+        argv += [option, value]
     assert cli_main(argv) == 2
     assert message in capsys.readouterr().err
     assert not db.exists()

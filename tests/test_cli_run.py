@@ -10,6 +10,7 @@ import torch
 
 import mbrl_mujoco.loop as loop
 from mbrl_mujoco.cli import main
+from mbrl_mujoco.events import BaseObserver
 from mbrl_mujoco.config import (
     PAPER_HIDDEN,
     ModelConfig,
@@ -28,7 +29,7 @@ SMALL = ["--profile", "quick", "--episodes", "2", "--n-seeds", "2", "--set", "pl
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
+def restore_threads():
     before = torch.get_num_threads()
     yield
     torch.set_num_threads(before)
@@ -66,6 +67,19 @@ def run(argv, capsys):
         (["--env", "pendulum", "--model", "det_nn", "--set", "task_options.height_mode=mbbl"], "task 'pendulum' takes the options"),
         (["--env", "pendulum", "--model", "gp", "--set", "model.gp_mode=tuned"], "unknown gp_mode 'tuned'; valid modes: faithful, fitted"),
         (["--env", "pendulum", "--model", "det_nn", "--set", "seeds=1"], "unknown setting 'seeds'"),
+        *[(["--env", "pendulum", "--model", "det_nn", "--set", setting], message) for setting, message in [
+            ("planner.epsilon=1.5", "PlannerConfig.epsilon must lie in [0, 1], got 1.5"),
+            ("planner.n_runners_up=600", "n_runners_up must lie in [0, n_sequences), got 600 with n_sequences = 500"),
+            ("planner.horizon=0", "PlannerConfig.horizon must be at least 1, got 0"),
+            ("model.train.lr=-1", "TrainConfig.lr must be a positive number, got -1.0"),
+            ("model.train.val_fraction=1", "TrainConfig.val_fraction must lie in [0, 1), got 1.0"),
+            ("model.train.batch_size=0", "TrainConfig.batch_size must be at least 1, got 0"),
+            ("model.anchor_data_noise=0", "ModelConfig.anchor_data_noise must be positive, got 0.0"),
+            ("buffer_size=0", "buffer_size must be at least 1, got 0"),
+            ("eval_horizon=0", "eval_horizon must be at least 1, got 0"),
+            ("episode_steps=0", "episode_steps must be at least 1 (or none for the task's horizon), got 0"),
+        ]],
+        (["--env", "pendulum", "--model", "det_nn", "--device", "tpu"], "--device: invalid choice: 'tpu' (choose from 'auto', 'cpu', 'cuda')"),
     ],
 )
 def test_bad_input_fails_before_any_work(argv, message, capsys, tmp_path, monkeypatch):
@@ -78,6 +92,33 @@ def test_bad_input_fails_before_any_work(argv, message, capsys, tmp_path, monkey
     assert code == 2
     assert message in err, err
     assert not store.exists()  # nothing was created either
+
+
+def test_cuda_without_a_gpu_fails_before_any_work(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    monkeypatch.setattr(loop, "run_cell", lambda *a, **k: pytest.fail("ran"))
+    store = tmp_path / "results.db"
+    code, _, err = run(["--env", "pendulum", "--model", "det_nn", "--device", "cuda", "--results", str(store)], capsys)
+    assert code == 2 and "device 'cuda' was asked for but torch sees no CUDA GPU; use --device cpu or auto" in err
+    assert not store.exists()
+
+
+def test_interrupt_exits_130_and_keeps_the_stored_episodes(capsys, tmp_path, monkeypatch):
+    real_run_cell = loop.run_cell
+
+    class Stop(BaseObserver):  # after the second stored episode, as if the user pressed Ctrl-C
+        def on_episode(self, event):
+            if event.episode == 1:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(loop, "run_cell", lambda config, observers: real_run_cell(config, [*observers, Stop()]))
+    store_path = tmp_path / "r.db"
+    code, _, err = run(["--env", "pendulum", "--model", "det_nn", "--results", str(store_path), *SMALL, "--episodes", "4"], capsys)
+    assert code == 130 and "interrupted; the episodes finished so far are stored" in err
+    with ResultsStore(store_path, readonly=True) as store:
+        (record,) = store.runs()
+        assert record.status == "failed" and "KeyboardInterrupt" in record.error  # a bench restarts it
+        assert store.episodes(record.id).returns.shape == (2, 2)
 
 
 def test_foreign_results_file_fails_before_work(capsys, tmp_path, monkeypatch):

@@ -97,3 +97,5 @@ def test_env_filter_and_bad_input(figures, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert cli_main(["plot", "--results", str(figures / "r.db"), "--out", str(figures / "r.db")]) == 2
     assert "is a file; give a folder for the figures" in capsys.readouterr().err
+    assert cli_main(["plot", "--results", str(figures / "r.db"), "--out", str(out), "--formats", "png,gif"]) == 2
+    assert "unknown figure format 'gif'; valid figure formats: png, svg" in capsys.readouterr().err
