@@ -404,6 +404,36 @@ def test_ray_executor_gives_the_local_table(tmp_path):
     assert "Gaussian Process" in tables[0] and tables[0] == tables[1]
 
 
+def test_a_local_ray_head_binds_to_localhost_without_dashboard(monkeypatch):
+    class FakeRay:
+        def __init__(self, initialized):
+            self.initialized, self.inits, self.shutdowns = initialized, [], 0
+
+        def is_initialized(self):
+            return self.initialized
+
+        def init(self, **kwargs):
+            self.inits.append(kwargs)
+
+        def shutdown(self):
+            self.shutdowns += 1
+
+    for already_up in (False, True):
+        fake = FakeRay(already_up)
+        monkeypatch.setattr(grid, "import_ray", lambda: fake)
+        executor = grid.RayExecutor(None, threads=1, num_cpus=2)
+        executor.close()
+        if already_up:  # a Ray found running is used as it is, and left running
+            assert fake.inits == [] and fake.shutdowns == 0
+        else:
+            assert fake.inits == [dict(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
+                                       log_to_driver=False)]
+            assert fake.shutdowns == 1
+    fake = FakeRay(False)
+    grid.RayExecutor("auto").close()  # joining a cluster: no head options; close disconnects this driver
+    assert fake.inits == [dict(address="auto", log_to_driver=False)] and fake.shutdowns == 1
+
+
 def test_ray_missing_is_a_clear_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed
     db = tmp_path / "r.db"
