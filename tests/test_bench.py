@@ -299,6 +299,41 @@ def test_bad_options_fail_before_any_work(tmp_path, capsys, option, value, messa
     assert not db.exists()
 
 
+def test_progress_counts_cells_and_estimates_from_the_episodes_left(monkeypatch):
+    """Plain lines (no terminal): the ETA is elapsed time per finished episode times the episodes left, and a failed
+    cell's unrun episodes leave the estimate."""
+    import io
+    from types import SimpleNamespace
+
+    from mbrl_mujoco.commands import bench
+
+    now = [0.0]
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: now[0])
+    a, b = (SimpleNamespace(label=label, episodes=10) for label in ("pendulum/gp", "reacher/gp"))
+    stream = io.StringIO()
+    progress = bench.GridProgress(SimpleNamespace(to_run=[a, b], done=[object()]), stream=stream)
+    progress.cell_started(a)
+    progress.cell_started(b)
+    for _ in range(5):
+        progress.episode_done(a)
+    now[0] = 10.0
+    progress.cell_ended(a, SimpleNamespace(status="failed", error="Traceback ...\nModelDiverged: NaN", seconds=10.0,
+                                           episodes=5))
+    for _ in range(9):
+        progress.episode_done(b)
+    now[0] = 30.0
+    progress.episode_done(b)
+    progress.cell_ended(b, SimpleNamespace(status="done", error=None, seconds=75.0, episodes=10))
+    progress.close()
+    assert stream.getvalue().splitlines() == [
+        "grid: 2 cells to run (20 episodes), 1 finished earlier and skipped",
+        "[0 done, 1 running, 1 left, ETA ?] started pendulum/gp",
+        "[0 done, 2 running, 0 left, ETA ?] started reacher/gp",
+        "[0 done, 1 running, 0 left, 1 failed, ETA 20s] FAILED pendulum/gp after 10s: ModelDiverged: NaN",
+        "[1 done, 0 running, 0 left, 1 failed, ETA 0s] finished reacher/gp in 1m15s",
+    ]
+
+
 def test_parse_names():
     assert parse_names("all", TASK_NAMES, "task") == list(TASK_NAMES)
     assert parse_names(" reacher , pendulum,reacher", TASK_NAMES, "task") == ["reacher", "pendulum"]

@@ -51,3 +51,18 @@ def test_bad_format_is_rejected(capsys):
     with pytest.raises(SystemExit):
         main(["tasks", "--format", "yaml"])
     assert "invalid choice: 'yaml'" in capsys.readouterr().err
+
+
+def test_a_task_that_fails_to_load_is_named_and_the_others_still_listed(capsys, monkeypatch):
+    import mbrl_mujoco.commands.tasks as tasks_command
+
+    def load(name):
+        if name == "hopper":
+            raise ValueError("broken MJCF")
+        return get_task(name)
+
+    monkeypatch.setattr(tasks_command, "get_task", load)
+    assert main(["tasks", "--format", "json"]) == 1
+    out = capsys.readouterr()
+    assert [row["name"] for row in json.loads(out.out)] == [n for n in TASK_NAMES if n != "hopper"]
+    assert "task 'hopper' could not be loaded: ValueError('broken MJCF')" in out.err

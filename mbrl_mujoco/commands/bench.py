@@ -201,6 +201,9 @@ class GridProgress:
 
     def cell_ended(self, cell, outcome) -> None:
         self.running -= 1
+        # a failed cell's unrun episodes no longer count towards the time remaining
+        self.total_episodes -= cell.episodes - outcome.episodes
+        self.bar.total = self.total_episodes
         if outcome.status == "failed":
             self.failed += 1
             cause = (outcome.error or "").strip().splitlines()[-1:] or ["?"]
@@ -208,9 +211,6 @@ class GridProgress:
         else:
             self.done += 1
             self._line(f"[{self._status()}] finished {cell.label} in {_duration(outcome.seconds)}")
-        # a failed cell's unrun episodes no longer count towards the time remaining
-        self.total_episodes -= cell.episodes - outcome.episodes
-        self.bar.total = self.total_episodes
         self.bar.set_postfix_str(self._status())
 
     def close(self) -> None:
