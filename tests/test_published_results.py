@@ -1,5 +1,5 @@
 """The committed results are the project's own output: `table` on each committed store gives the committed files,
-and the README quotes the generated comparison with the paper, not numbers typed by hand."""
+and the README quotes the generated tables (the quick returns, the comparison with the paper), not numbers typed by hand."""
 
 from __future__ import annotations
 
@@ -43,9 +43,10 @@ def table_rows(text: str, title: str | None = None) -> list[str]:
     return [line for line in text.splitlines() if line.startswith("| ")]
 
 
-def test_readme_quotes_the_generated_comparison_and_compute_times():
+def test_readme_quotes_the_generated_tables():
     readme = (REPO / "README.md").read_text()
     paper = RESULTS / "paper"
     rows = table_rows((paper / "comparison.md").read_text()) + table_rows((paper / "table.md").read_text(), "Compute time")
-    missing = [line for line in rows if line not in readme]
-    assert not missing, f"README.md lacks these rows of results/paper/comparison.md and table.md: {missing}"
+    rows += table_rows((RESULTS / "quick" / "table.md").read_text(), "Returns")
+    missing = [line for line in rows if line not in readme.splitlines()]
+    assert not missing, f"README.md lacks these rows of results/paper/comparison.md and the table.md files: {missing}"
