@@ -83,6 +83,20 @@ def test_colours_are_the_same_on_every_figure(figures):
     assert bars.get_yscale() == "log"
     heights = sorted({round(p.get_height(), 9) for p in bars.patches})
     assert heights == [0.1, 1.0, 10.0]
+    assert bars.get_title().endswith("in lockstep") and not any(p.get_hatch() for p in bars.patches)
+
+
+def test_a_cell_pooled_from_several_runs_is_hatched(figures):
+    import dataclasses
+
+    with ResultsStore(figures / "r.db", readonly=True) as store:
+        cells = summarize(store)
+    pooled = [dataclasses.replace(c, run_ids=(c.run_ids[0], 99)) if (c.env, c.model) == ("reacher", "gp") else c
+              for c in cells]
+    ax = plots.figure_compute(pooled, list(ENVS), list(MODELS)).axes[0]
+    hatched = [(round(p.get_x() + p.get_width() / 2), p.get_hatch()) for p in ax.patches if p.get_hatch()]
+    assert hatched == [(ENVS.index("reacher"), "///")]  # gp's bar in the reacher group, and only it
+    assert "hatched: the sum of runs" in ax.get_title()
 
 
 def test_env_filter_and_bad_input(figures, capsys):

@@ -14,6 +14,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no display; set before pyplot is imported
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mbrl_mujoco.results import CellSummary  # noqa: E402
@@ -118,23 +119,30 @@ def figure_grid(cells: Sequence[CellSummary], envs: Sequence[str], models: Seque
 
 
 def figure_compute(cells: Sequence[CellSummary], envs: Sequence[str], models: Sequence[str]):
-    """Wall-clock seconds per episode (all seeds of a cell together), grouped by task, log scale."""
+    """Wall-clock seconds per episode (all seeds of a cell together), grouped by task, log scale. A cell pooled from
+    runs of a few seeds each is hatched: its time is the sum of those runs'."""
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(max(4.6, 1.3 * len(envs) + 1.2), 3.6), layout="constrained")
         width = 0.84 / max(1, len(models))
         for i, model in enumerate(models):
-            heights = [next((c.wall_per_episode for c in cells if c.env == env and c.model == model), np.nan)
-                       for env in envs]
+            found = [next((c for c in cells if c.env == env and c.model == model), None) for env in envs]
+            heights = [np.nan if c is None else c.wall_per_episode for c in found]
             x = np.arange(len(envs)) + (i - (len(models) - 1) / 2) * width
-            ax.bar(x, heights, width=width * 0.9, color=model_style(model, models)["color"],
-                   label=model_label(model), linewidth=0)
+            bars = ax.bar(x, heights, width=width * 0.9, color=model_style(model, models)["color"],
+                          label=model_label(model), linewidth=0)
+            for bar, cell in zip(bars, found):
+                if cell is not None and len(cell.run_ids) > 1:
+                    bar.set(hatch="///", edgecolor="white")
         ax.set_yscale("log")
         ax.set_xticks(np.arange(len(envs)), [TICK_LABELS.get(e, task_label(e)) for e in envs])
         ax.set_ylabel("wall-clock per episode [s]")
-        ax.set_title("Compute time per episode (all seeds of a cell in lockstep)")
+        pooled = any(len(c.run_ids) > 1 for c in cells)
+        ax.set_title("Compute time per episode, all seeds of a cell"
+                     + ("\n(hatched: the sum of runs of a few seeds each)" if pooled else " in lockstep"))
         ax.grid(axis="x", visible=False)
         ax.grid(axis="y", which="minor", alpha=0.12, linewidth=0.4)
-        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=min(3, len(models)),
+        handles = [Patch(color=model_style(m, models)["color"], linewidth=0) for m in models]  # never hatched
+        fig.legend(handles, [model_label(m) for m in models], loc="outside lower center", ncols=min(3, len(models)),
                    frameon=False)
     return fig
 
