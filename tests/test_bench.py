@@ -27,7 +27,7 @@ TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent
 
 
-# -- a stand-in for the loop's run_cell: deterministic returns, optional delay and failure --------------------------
+# -- a stand-in for the loop's run_cell: deterministic returns, optional failure ------------------------------------
 
 
 def fake_return(env: str, model: str, seed: int, episode: int) -> float:
@@ -35,7 +35,7 @@ def fake_return(env: str, model: str, seed: int, episode: int) -> float:
 
 
 def fake_runner(config, observers) -> None:
-    """Reports `config.episodes` episodes of made-up returns; FAKE_DELAY seconds each; FAKE_FAIL='env/model' fails."""
+    """Reports `config.episodes` episodes of made-up returns; FAKE_FAIL='env/model' fails."""
     from mbrl_mujoco.config import config_to_dict
 
     seeds = list(config.seeds)
@@ -44,7 +44,6 @@ def fake_runner(config, observers) -> None:
     for episode in range(config.episodes):
         if os.environ.get("FAKE_FAIL") == f"{config.env}/{config.model.name}" and episode == 1:
             raise FloatingPointError("model diverged: NaN in the training loss")
-        time.sleep(float(os.environ.get("FAKE_DELAY", "0")))
         returns = np.array([fake_return(config.env, config.model.name, s, episode) for s in seeds])
         event = EpisodeEvent(
             episode=episode, returns=returns,
@@ -209,21 +208,38 @@ def _cells(envs, models, episodes=3):
 # -- resume under a hard kill -------------------------------------------------------------------------------------
 
 
+def paused_real_runner(config, observers) -> None:
+    """The real loop, which pauses for a minute after each episode of the cell named by PAUSE_CELL ('env/model'):
+    a wide, deterministic window in which to kill the process mid-cell."""
+    from mbrl_mujoco.events import BaseObserver
+    from mbrl_mujoco.loop import run_cell
+
+    class Pause(BaseObserver):
+        def on_episode(self, event):
+            if os.environ.get("PAUSE_CELL") == f"{config.env}/{config.model.name}":
+                time.sleep(60)
+
+    run_cell(config, [*observers, Pause()])
+
+
 def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
-    """The real loop (quick profile, 2 seeds, 4 episodes, 2 cells): SIGKILL the driver mid-cell; the rerun keeps the
-    finished cell, restarts the interrupted one, and the table equals that of an uninterrupted run."""
+    """The real loop (quick profile, 2 seeds, 4 episodes, 2 cells): SIGKILL the driver while its second cell pauses
+    after its first episode; the rerun keeps the finished cell, restarts the interrupted one, and the table equals
+    that of an uninterrupted run."""
     killed, clean = tmp_path / "killed.db", tmp_path / "clean.db"
-    grid_args = dict(envs="inverted_pendulum,pendulum", models="det_nn", episodes=4)  # the slower cell second
+    grid_args = dict(envs="inverted_pendulum,pendulum", models="det_nn", episodes=4)
     # one torch thread: results must not depend on the thread count, and on a shared machine more threads crawl
-    command = lambda db: [sys.executable, "-m", "mbrl_mujoco",  # noqa: E731
-                          *bench_args(db, "--workers", "1", "--threads", "1", **grid_args)]
-    proc = subprocess.Popen(command(killed), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    command = lambda db, *extra: [sys.executable, "-m", "mbrl_mujoco",  # noqa: E731
+                                  *bench_args(db, "--workers", "1", "--threads", "1", *extra, **grid_args)]
+    proc = subprocess.Popen(command(killed, "--cell-runner", "test_bench:paused_real_runner"), cwd=tmp_path,
+                            env=fake_env(PAUSE_CELL="pendulum/det_nn"), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
     try:
-        deadline = time.time() + 120
+        deadline = time.time() + 300
         while time.time() < deadline and proc.poll() is None:
             if _finished_one_and_midway_through_another(killed):
                 break
-            time.sleep(0.02)
+            time.sleep(0.05)
         else:
             pytest.fail("the grid never got midway through its second cell: " + proc.communicate(timeout=5)[0].decode())
         proc.send_signal(signal.SIGKILL)
@@ -233,10 +249,9 @@ def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
             proc.kill()
     before = runs_of(killed)
     assert sorted(r[3] for r in before) == ["done", "running"]
-    partial = len(episodes_of(killed))
-    assert 2 * 4 < partial < 2 * 2 * 4  # one cell complete, the other part-way
+    assert len(episodes_of(killed)) == 2 * 4 + 2  # one cell complete, the other's first episode of two seeds
 
-    out = subprocess.run(command(killed), cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    out = subprocess.run(command(killed), cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "1 cells run, 1 finished earlier" in out.stdout
     after = runs_of(killed)
