@@ -112,8 +112,7 @@ def measure(env: str, model_name: str, n_seeds: int, *, repeats: int, budget: fl
             step=timing(step, repeats=repeats), bare=timing(bare, repeats=repeats),
             explore=timing(explore, repeats=repeats), estimated=False,
         )
-    if hasattr(sim, "close"):
-        sim.close()
+    sim.close()
     return row
 
 

@@ -61,9 +61,7 @@ def disagreement(task: Task, config: CrosscheckConfig = CrosscheckConfig(), *, b
     """One-step and `config.steps`-step observation disagreement of `backend` against MuJoCo, per named dimension:
     `{"one_step": {name: {"median", "p95"}}, "multi_step": {...}, "n_one_step": int, "n_multi_step": int}`."""
     n, steps, length = config.n_states, config.steps, config.n_stretches * config.steps
-    mujoco_sim = make_sim(task, n, "mujoco")
-    other = make_sim(task, 1, backend)
-    try:
+    with make_sim(task, n, "mujoco") as mujoco_sim, make_sim(task, 1, backend) as other:
         mujoco_sim.reset(_generators(config.seed, 0, n))
         actions = _random_actions(task, np.random.default_rng([config.seed, 1]), (n, length))
         states = np.empty((n, length, other.nstate))  # MuJoCo's visited states, as the other engine's state rows
@@ -83,10 +81,6 @@ def disagreement(task: Task, config: CrosscheckConfig = CrosscheckConfig(), *, b
             np.stack([actions[:, s : s + steps] for s in starts], axis=1).reshape(n * len(starts), steps, -1),
         )[:, -1]
         multi_diff = np.abs(multi - observations[:, starts + steps - 1].reshape(n * len(starts), -1))
-    finally:
-        for sim in (mujoco_sim, other):
-            if hasattr(sim, "close"):
-                sim.close()
     return {
         "one_step": {name: _summary(one_diff[:, k]) for k, name in enumerate(task.obs_names)},
         "multi_step": {name: _summary(multi_diff[:, k]) for k, name in enumerate(task.obs_names)},
@@ -99,8 +93,7 @@ def random_returns(task: Task, backend: str, *, episodes: int, seed: int) -> np.
     """Returns `(episodes)` of uniformly random policies on `backend`: the sum over the task's horizon of the
     paper's reward r(obs_t, a_t), every episode from its own reset state. The same (episodes, seed) give every
     backend the same reset draws and the same actions."""
-    sim = make_sim(task, episodes, backend)
-    try:
+    with make_sim(task, episodes, backend) as sim:
         obs = sim.reset(_generators(seed, 2, episodes))
         actions = _random_actions(task, np.random.default_rng([seed, 3]), (task.horizon, episodes))
         total = np.zeros(episodes)
@@ -108,9 +101,6 @@ def random_returns(task: Task, backend: str, *, episodes: int, seed: int) -> np.
             reward = task.reward(torch.as_tensor(obs), torch.as_tensor(actions[t]))
             total += reward.numpy()
             obs = sim.step(actions[t])
-    finally:
-        if hasattr(sim, "close"):
-            sim.close()
     return total
 
 

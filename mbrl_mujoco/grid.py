@@ -11,6 +11,7 @@ the same way.
 
 from __future__ import annotations
 
+import abc
 import multiprocessing as mp
 import os
 import queue as queue_module
@@ -20,7 +21,7 @@ import time
 import traceback
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Protocol, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 from mbrl_mujoco.results import ResultsStore, RunRecord, StoreError, StoreWriter
@@ -218,10 +219,14 @@ def set_threads(threads: int) -> None:
 # -- executors -----------------------------------------------------------------------------------------------------
 
 
-class Executor(Protocol):
+class Executor(abc.ABC):
     """Runs cells somewhere and hands every worker message to `report`, in the driver process."""
 
+    @abc.abstractmethod
     def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None: ...
+
+    def close(self) -> None:
+        """Release what the executor holds beyond one `run` (a Ray head it started); a no-op by default."""
 
 
 def available_cores() -> int:
@@ -240,7 +245,7 @@ def default_workers(n_cells: int, device: str, cores: int | None = None) -> int:
     return max(1, min(n_cells, cores))
 
 
-class InlineExecutor:
+class InlineExecutor(Executor):
     """Runs the cells one after another in the driver process itself (`--workers 0`): no isolation, but a debugger
     and a profiler see everything. A cell's failure is still recorded and the grid goes on."""
 
@@ -253,7 +258,7 @@ class InlineExecutor:
             run_one(index, cell, runner, report)
 
 
-class LocalExecutor:
+class LocalExecutor(Executor):
     """A pool of `workers` processes on this machine (spawned; `threads` torch threads each), kept for the whole
     grid so that imports are paid once per worker, not once per cell. The driver hands each idle worker its next
     cell through the worker's own inbox, so it always knows which cell a worker holds; events come back through
@@ -366,7 +371,7 @@ def _exit_with_driver(driver_pid: int) -> None:
     threading.Thread(target=watch, name="driver-watch", daemon=True).start()
 
 
-class RayExecutor:
+class RayExecutor(Executor):
     """Each cell a Ray task (`num_cpus` = `threads`, `num_gpus` = 1 when the cell's device is cuda).
 
     Episodes stream back to the driver through a Ray queue actor as they finish, so the driver commits each one as

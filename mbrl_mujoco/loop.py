@@ -205,12 +205,8 @@ def run_cell(config: RunConfig, observers: Sequence[Observer] = ()) -> CellResul
 
 def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
     task = get_task(config.env, **config.task_options)
-    sim = make_sim(task, len(config.seeds), config.backend)
-    try:
+    with make_sim(task, len(config.seeds), config.backend) as sim:
         return _episodes(config, observers, task, sim)
-    finally:
-        if hasattr(sim, "close"):
-            sim.close()  # the rollout thread pool
 
 
 def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim) -> CellResult:

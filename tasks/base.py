@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from typing import Callable, ClassVar
@@ -18,11 +18,17 @@ class ObsLayout:
     """Named observation indices, resolved once: `layout.vx` is the column of the forward velocity."""
 
     names: tuple[str, ...]
+    _index: dict[str, int] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "_index", {name: i for i, name in enumerate(self.names)})
 
     def __getattr__(self, name: str) -> int:
+        if name.startswith("_"):  # _index itself, before __post_init__ (copy, pickle)
+            raise AttributeError(name)
         try:
-            return self.names.index(name)
-        except ValueError:
+            return self._index[name]
+        except KeyError:
             raise AttributeError(f"observation has no dimension {name!r}; it has {self.names}") from None
 
     def __len__(self) -> int:

@@ -271,22 +271,25 @@ def _inverted_double_pendulum(task: Task) -> QposFromObs:
 
 
 def _reacher(task: Task) -> QposFromObs:
-    # gymnasium Reacher-v5 layout: cos q (2), sin q (2), target x, y (2), q̇ (2), fingertip − target (2)
+    o = task.obs  # qpos: shoulder, elbow, then the target's x and y
+
     def qpos(obs, anchor, dt):
-        return np.concatenate([_angles(obs, [0, 1], [2, 3]), obs[..., 4:6]], axis=-1)
+        angles = _angles(obs, [o.cos_shoulder, o.cos_elbow], [o.sin_shoulder, o.sin_elbow])
+        return np.concatenate([angles, obs[..., [o.target_x, o.target_y]]], axis=-1)
 
     return qpos
 
 
 def _planar_runner(task: Task) -> QposFromObs:
-    # gymnasium Hopper/HalfCheetah layout: qpos[1:] (nq − 1), then qvel (nv), so ẋ = qvel[0] is at index nq − 1
-    nq = task.model.nq
+    # gymnasium Hopper/HalfCheetah layout: qpos[1:], then qvel starting with ẋ, so qpos[1:] is everything before vx
+    vx_at = task.obs.vx
+    assert vx_at == task.model.nq - 1, f"{task.name}: the observation must start with qpos[1:]"
 
     def qpos(obs, anchor, dt):
-        vx = obs[..., nq - 1]
+        vx = obs[..., vx_at]
         travelled = dt * (np.cumsum(vx, axis=-1) - vx[..., :1])  # predicted[0] is the anchor's own step
         x = anchor[..., None, 0] + travelled
-        return np.concatenate([x[..., None], obs[..., : nq - 1]], axis=-1)
+        return np.concatenate([x[..., None], obs[..., :vx_at]], axis=-1)
 
     return qpos
 

@@ -143,7 +143,7 @@ def main(args: argparse.Namespace) -> int:
             print("\ninterrupted: finished episodes are stored; run the same command again to resume", file=sys.stderr)
             return 130
         finally:
-            getattr(executor, "close", lambda: None)()
+            executor.close()
     print_summary(outcomes, store.path)
     return 1 if any(outcome.status != "done" and outcome.status != "skipped" for outcome in outcomes) else 0
 

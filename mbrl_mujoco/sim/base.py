@@ -55,6 +55,15 @@ class BatchedSim(abc.ABC):
         sensordata = np.stack([c.sensordata for c in copies])
         return np.asarray(self.task.observation(qpos, qvel, sensordata), dtype=np.float64)
 
+    def close(self) -> None:
+        """Release the engine's resources (a thread pool, PyBullet clients); a no-op where it holds none."""
+
+    def __enter__(self) -> BatchedSim:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
     def check_states(self, states: np.ndarray, leading: tuple[int, ...] | None = None) -> np.ndarray:
         """Validated float64 state rows `(B × nstate)`; `leading` fixes B when given. A backend sets
         `self.nstate`, the length of its state rows."""
