@@ -16,7 +16,7 @@ from mbrl_mujoco.tasks import Task
 
 
 class Oracle(DynamicsModel):
-    """The true dynamics of `task` under `backend`, batched over all S × N planned sequences in one rollout.
+    """The task's own simulator as the model, rolled out for all S × N planned sequences at once.
 
     Epistemic and aleatoric uncertainty: none (the simulator is deterministic and known), so exploration falls back
     to the uniformly random action, as for the deterministic NN.
