@@ -39,7 +39,7 @@ TIME_PARTS = ("planning", "training", "simulation", "diagnostics")
 """The loop's wall-clock split per episode (its `timing` names)."""
 DIAGNOSTIC_TABLES = {
     "one_step_mse": ("one-step prediction error", "MSE of the predicted next observation, lower is better"),
-    "open_loop_mse": ("open-loop prediction error", "MSE after the evaluation horizon (20 steps) predicted "
+    "open_loop_mse": ("open-loop prediction error", "MSE after the evaluation horizon (eval_horizon steps, 20 by default) predicted "
                       "open-loop along the executed actions, lower is better"),
     "nll": ("predictive NLL", "Gaussian negative log-likelihood per dimension of the true next observation, "
             "lower is better"),

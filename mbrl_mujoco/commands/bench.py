@@ -74,7 +74,7 @@ def load_runner(spec: str | None) -> Callable:
 
 
 def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Callable[[str, str], Any]:
-    """(env, model) → Cell, through the loop engineer's resolve_config."""
+    """(env, model) → Cell, through config.resolve_config with the command's profile, seeds and overrides."""
     from mbrl_mujoco.config import config_hash, config_to_dict, resolve_config
     from mbrl_mujoco.grid import Cell
 

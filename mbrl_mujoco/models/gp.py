@@ -40,10 +40,10 @@ from typing import Iterator
 import numpy as np
 import torch
 
+from mbrl_mujoco.config import GP_MODES
 from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction, check_finite
 from mbrl_mujoco.models.standardize import Standardizer
 
-GP_MODES = ("faithful", "fitted")
 FAITHFUL_NOISE = 1e-3
 """Noise variance of the faithful GP, in normalised target units."""
 NOISE_FLOOR = 1e-6
@@ -81,8 +81,8 @@ class GaussianProcess(DynamicsModel):
         config, in_dim, out_dim = self.config, self.in_dim, self.out_dim
         if config.gp_mode not in GP_MODES:
             raise ValueError(f"unknown gp_mode {config.gp_mode!r}; valid modes: {', '.join(GP_MODES)}")
-        if config.gp_mode == "fitted" and config.gp_fit_iters < 0:
-            raise ValueError(f"gp_fit_iters must be non-negative, got {config.gp_fit_iters}")
+        if config.gp_mode == "fitted" and config.gp_fit_iters < 1:
+            raise ValueError(f"gp_fit_iters must be at least 1, got {config.gp_fit_iters}")
         if fit_points < 1:
             raise ValueError(f"fit_points must be at least 1, got {fit_points}")
         if self.n_seeds < 1:
@@ -149,7 +149,7 @@ class GaussianProcess(DynamicsModel):
         xn = xn - centre
 
         steps = 0
-        if self.fitted_mode and self.config.gp_fit_iters > 0:
+        if self.fitted_mode:
             steps = self._optimise(xn, yn)
 
         n_seeds, n, out = self.n_seeds, x.shape[1], self.out_dim
