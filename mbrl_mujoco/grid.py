@@ -18,13 +18,12 @@ import queue as queue_module
 import socket
 import threading
 import time
-import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
-from mbrl_mujoco.results import ResultsStore, RunRecord, StoreError, StoreWriter
+from mbrl_mujoco.results import ResultsStore, RunRecord, StoreError, StoreWriter, error_text
 
 CellRunner = Callable[[Any, list], None]
 """`runner(config, observers)`: runs one cell, reporting to the observers (the loop's `run_cell`)."""
@@ -175,13 +174,7 @@ class _Forwarder(BaseObserver):
         self.on_run_start()
         if not self.ended:
             self.ended = True
-            self.put(Message(self.index, "end", error=_format_error(error)))
-
-
-def _format_error(error: BaseException | None) -> str | None:
-    if error is None:
-        return None
-    return "".join(traceback.format_exception(type(error), error, error.__traceback__)).strip()
+            self.put(Message(self.index, "end", error=error_text(error)))
 
 
 def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message], None]) -> None:

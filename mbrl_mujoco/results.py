@@ -455,14 +455,19 @@ def _decode_run(row: sqlite3.Row) -> RunRecord:
     )
 
 
+def is_sqlite_file(path: Path) -> bool:
+    """Whether `path` starts with SQLite's magic header (read without opening it as a database)."""
+    with open(path, "rb") as f:
+        return f.read(16) == b"SQLite format 3\x00"
+
+
 def _check_header(path: Path) -> None:
-    """Raise StoreError unless the file starts with SQLite's magic header (read without opening it writably)."""
+    """Raise StoreError unless the file is an SQLite file (checked without opening it writably)."""
     try:
-        with open(path, "rb") as f:
-            header = f.read(16)
+        sqlite = is_sqlite_file(path)
     except OSError as err:
         raise StoreError(f"cannot read results store {path}: {err}") from err
-    if header != b"SQLite format 3\x00":
+    if not sqlite:
         raise StoreError(f"{path} is not a results store (not an SQLite file); pick another path")
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import Callable
@@ -148,10 +147,11 @@ def main(args: argparse.Namespace) -> int:
 
 def _summary(config: RunConfig, returns: np.ndarray, results: Path | None) -> None:
     """Mean return over all episodes and seeds ± its standard error (the paper's Table 1), then per seed."""
-    flat = returns.reshape(-1)
-    sem = flat.std(ddof=1) / math.sqrt(flat.size) if flat.size > 1 else float("nan")
+    from mbrl_mujoco.results import pooled_mean_se
+
+    mean, sem, _ = pooled_mean_se(returns)
     print(
-        f"{config.env} / {config.model.name} ({config.profile}): mean return {flat.mean():.2f} ± {sem:.2f} "
+        f"{config.env} / {config.model.name} ({config.profile}): mean return {mean:.2f} ± {sem:.2f} "
         f"over {returns.shape[0]} episodes × {returns.shape[1]} seeds"
     )
     for seed, row in zip(config.seeds, returns.T):

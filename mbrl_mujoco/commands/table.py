@@ -56,16 +56,19 @@ def main(args: argparse.Namespace) -> int:
 def check_out(path: str) -> Path:
     """The `--out` file, refused before any work if its folder is missing or if it is a results store (or any
     SQLite file), which writing the table would destroy."""
+    from mbrl_mujoco.results import is_sqlite_file
+
     out = Path(path)
     if not out.parent.is_dir():
         raise ValueError(f"--out {path}: folder {out.parent} does not exist")
     if out.is_dir():
         raise ValueError(f"--out {path} is a folder; give a file name")
-    if out.is_file():
-        with open(out, "rb") as f:
-            if f.read(16) == b"SQLite format 3\x00":
-                raise ValueError(f"--out {path} is an SQLite file (a results store?); refusing to overwrite it "
-                                 "with the table")
+    try:
+        sqlite = out.is_file() and is_sqlite_file(out)
+    except OSError as err:
+        raise ValueError(f"--out {path} cannot be read: {err.strerror}") from None
+    if sqlite:
+        raise ValueError(f"--out {path} is an SQLite file (a results store?); refusing to overwrite it with the table")
     return out
 
 

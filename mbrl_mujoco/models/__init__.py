@@ -2,30 +2,31 @@
 
 from __future__ import annotations
 
-from importlib import import_module
-
 from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction
+from mbrl_mujoco.models.concrete_dropout import ConcreteDropoutNN
+from mbrl_mujoco.models.gp import GaussianProcess
+from mbrl_mujoco.models.mlp import AnchoredEnsemble, DeterministicEnsemble, DeterministicNN
+from mbrl_mujoco.models.oracle import Oracle
 
-# name -> "module:Class"
-_REGISTRY = {
-    "det_nn": "mbrl_mujoco.models.mlp:DeterministicNN",
-    "det_ensemble": "mbrl_mujoco.models.mlp:DeterministicEnsemble",
-    "concrete_dropout": "mbrl_mujoco.models.concrete_dropout:ConcreteDropoutNN",
-    "anchored_ensemble": "mbrl_mujoco.models.mlp:AnchoredEnsemble",
-    "gp": "mbrl_mujoco.models.gp:GaussianProcess",
-    "oracle": "mbrl_mujoco.models.oracle:Oracle",
+MODELS: dict[str, type[DynamicsModel]] = {
+    "det_nn": DeterministicNN,
+    "det_ensemble": DeterministicEnsemble,
+    "concrete_dropout": ConcreteDropoutNN,
+    "anchored_ensemble": AnchoredEnsemble,
+    "gp": GaussianProcess,
+    "oracle": Oracle,
 }
-MODEL_NAMES = tuple(_REGISTRY)
-LEARNT_MODELS = MODEL_NAMES[:5]
+MODEL_NAMES = tuple(MODELS)
+LEARNT_MODELS = tuple(name for name, cls in MODELS.items() if cls is not Oracle)
 """The paper's five models; the oracle is our upper bound."""
 
 
 def model_class(name: str) -> type[DynamicsModel]:
     """The class registered as `name` (one of MODEL_NAMES)."""
-    if name not in _REGISTRY:
+    if name not in MODELS:
         raise ValueError(f"unknown model {name!r}; valid models: {', '.join(MODEL_NAMES)}")
-    module, cls = _REGISTRY[name].split(":")
-    return getattr(import_module(module), cls)
+    return MODELS[name]
 
 
-__all__ = ["LEARNT_MODELS", "MODEL_NAMES", "DynamicsModel", "FitReport", "ModelDiverged", "Prediction", "model_class"]
+__all__ = ["LEARNT_MODELS", "MODELS", "MODEL_NAMES", "DynamicsModel", "FitReport", "ModelDiverged", "Prediction",
+           "model_class"]
