@@ -4,18 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from importlib import import_module
 
-# subcommand -> module in mbrl_mujoco.commands; each module has HELP, add_arguments(parser), main(args) -> int.
-COMMANDS = {
-    "tasks": "tasks",
-    "models": "models",
-    "run": "run",
-    "bench": "bench",
-    "table": "table",
-    "plot": "plot",
-    "crosscheck": "crosscheck",
-}
+from mbrl_mujoco.commands import bench, crosscheck, models, plot, run, table, tasks
+
+COMMANDS = {"tasks": tasks, "models": models, "run": run, "bench": bench, "table": table, "plot": plot,
+            "crosscheck": crosscheck}
+"""Subcommand -> its module, which has HELP, add_arguments(parser) and main(args) -> int."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,13 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Which dynamics model should I trust? The 'Which Model to Trust' MBRL benchmark on MuJoCo.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, module_name in COMMANDS.items():
-        try:
-            module = import_module(f"mbrl_mujoco.commands.{module_name}")
-        except ModuleNotFoundError as err:
-            if err.name != f"mbrl_mujoco.commands.{module_name}":
-                raise
-            continue  # not built yet
+    for name, module in COMMANDS.items():
         command = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(command)
         command.set_defaults(main=module.main)

@@ -89,19 +89,12 @@ class TaskEnv(MujocoEnv):
 
 
 def register_all() -> None:
-    """Register every task whose module imports with gymnasium, as `task.gym_id`; idempotent.
-
-    A task module that does not exist yet is skipped; one that fails to import is skipped with a warning, so
-    that one broken task cannot break `import mbrl_mujoco`.
-    """
+    """Register every task with gymnasium, as `task.gym_id`; idempotent. A task module that fails to import is
+    skipped with a warning, so that one broken task cannot break `import mbrl_mujoco`."""
     for name in TASK_NAMES:
         try:
             cls = task_class(name)
-        except ModuleNotFoundError as err:
-            if err.name != f"mbrl_mujoco.tasks.{name}":
-                warnings.warn(f"gymnasium environment for task {name!r} not registered: {err}", stacklevel=2)
-            continue
-        except Exception as err:  # noqa: BLE001  a colleague's broken module must not break the package
+        except Exception as err:  # noqa: BLE001
             warnings.warn(f"gymnasium environment for task {name!r} not registered: {err!r}", stacklevel=2)
             continue
         if cls.gym_id not in gymnasium.registry:
