@@ -273,12 +273,12 @@ def test_bad_inputs_raise_clear_errors():
         model.fit(x[:, :0], y[:, :0])
     with pytest.raises(ValueError, match="targets must have shape"):
         model.fit(x, y[:1])
-    with pytest.raises(ValueError, match="same N"):
+    with pytest.raises(ValueError, match="same number of rows"):
         model.fit(x, y[:, :5])
     model.fit(x, y)
-    with pytest.raises(ValueError, match="predict inputs"):
+    with pytest.raises(ValueError, match="queries contains NaN"):
         model.predict(bad_x)
-    with pytest.raises(ValueError, match="in_dim=2"):
+    with pytest.raises(ValueError, match=r"queries must have shape \(S=2 × B × 2\)"):
         model.predict(x[..., :1])
     with pytest.raises(ValueError, match="faithful, fitted"):
         GaussianProcess(in_dim=1, out_dim=1, config=ModelConfig(name="gp", gp_mode="magic"),

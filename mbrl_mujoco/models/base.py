@@ -65,6 +65,28 @@ class DynamicsModel(abc.ABC):
         self.device = torch.device(device)
         self.dtype = dtype
 
+    def check_fit_data(self, inputs: torch.Tensor, targets: torch.Tensor, *, min_rows: int = 1) -> None:
+        """Raise ValueError unless `inputs (S × N × in_dim)` and `targets (S × N × out_dim)` are finite, agree,
+        and hold at least `min_rows` rows (the NNs need 2: one to train on, one to validate on)."""
+        for name, array, dim in (("inputs", inputs, self.in_dim), ("targets", targets, self.out_dim)):
+            if array.dim() != 3 or array.shape[0] != self.n_seeds or array.shape[2] != dim:
+                raise ValueError(f"{name} must have shape (S={self.n_seeds} × N × {dim}), got {tuple(array.shape)}")
+        rows = inputs.shape[1]
+        if rows != targets.shape[1]:
+            raise ValueError(f"inputs and targets must have the same number of rows, got {rows} and {targets.shape[1]}")
+        if rows == 0:
+            raise ValueError("cannot fit on an empty buffer: inputs and targets have 0 rows; collect transitions first")
+        if rows < min_rows:
+            raise ValueError(f"fitting {type(self).__name__} needs at least {min_rows} transitions, got {rows}")
+        check_finite("inputs", inputs)
+        check_finite("targets", targets)
+
+    def check_queries(self, inputs: torch.Tensor) -> None:
+        """Raise ValueError unless the queries `inputs (S × B × in_dim)` have that shape and are finite."""
+        if inputs.dim() != 3 or inputs.shape[0] != self.n_seeds or inputs.shape[2] != self.in_dim:
+            raise ValueError(f"queries must have shape (S={self.n_seeds} × B × {self.in_dim}), got {tuple(inputs.shape)}")
+        check_finite("queries", inputs)
+
     @classmethod
     def for_task(cls, task: Task, *, backend: str = "mujoco", **kwargs) -> DynamicsModel:
         """A model of `task`'s dynamics: inputs observation + action, outputs the observation change.

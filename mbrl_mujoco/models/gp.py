@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from mbrl_mujoco.config import GP_MODES
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction, check_finite
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction
 from mbrl_mujoco.models.standardize import Standardizer
 
 FAITHFUL_NOISE = 1e-3
@@ -136,7 +136,9 @@ class GaussianProcess(DynamicsModel):
         Raises ValueError on bad shapes, an empty buffer or non-finite data, ModelDiverged if a kernel matrix cannot
         be factored even with jitter or the hyperparameters become non-finite.
         """
-        x, y = self._check_training_data(inputs, targets)
+        self.check_fit_data(inputs, targets)
+        as64 = dict(device=self.device, dtype=torch.float64)
+        x, y = inputs.to(**as64), targets.to(**as64)
         self._posterior = None  # free the previous factor before building the new one
         if self.fitted_mode or self.config.standardize:
             x_scaler, y_scaler = Standardizer.fit(x), Standardizer.fit(y)
@@ -183,24 +185,6 @@ class GaussianProcess(DynamicsModel):
             val_loss=np.full(n_seeds, np.nan),
         )
 
-    def _check_training_data(self, inputs: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Shapes, emptiness and finiteness checked; both returned as float64 on the model's device."""
-        s = self.n_seeds
-        if inputs.dim() != 3 or inputs.shape[0] != s or inputs.shape[2] != self.in_dim:
-            raise ValueError(f"inputs must have shape (S={s} × N × in_dim={self.in_dim}), got {tuple(inputs.shape)}")
-        if targets.dim() != 3 or targets.shape[0] != s or targets.shape[2] != self.out_dim:
-            raise ValueError(
-                f"targets must have shape (S={s} × N × out_dim={self.out_dim}), got {tuple(targets.shape)}"
-            )
-        if inputs.shape[1] != targets.shape[1]:
-            raise ValueError(f"inputs and targets must have the same N, got {inputs.shape[1]} and {targets.shape[1]}")
-        if inputs.shape[1] == 0:
-            raise ValueError("cannot fit a GP on an empty buffer (N = 0); collect at least one transition first")
-        check_finite("inputs", inputs)
-        check_finite("targets", targets)
-        as64 = dict(device=self.device, dtype=torch.float64)
-        return inputs.to(**as64), targets.to(**as64)
-
     def _optimise(self, xn: torch.Tensor, yn: torch.Tensor) -> int:
         """`config.gp_fit_iters` Adam steps on every GP's negative log marginal likelihood (per point) over a
         random subset of at most `fit_points` rows per seed; updates the log hyperparameters in place. Adam acts
@@ -240,10 +224,8 @@ class GaussianProcess(DynamicsModel):
         """
         if self._posterior is None:
             raise RuntimeError("GaussianProcess.predict called before fit(); fit it on a buffer first")
+        self.check_queries(inputs)
         s = self.n_seeds
-        if inputs.dim() != 3 or inputs.shape[0] != s or inputs.shape[2] != self.in_dim:
-            raise ValueError(f"inputs must have shape (S={s} × B × in_dim={self.in_dim}), got {tuple(inputs.shape)}")
-        check_finite("predict inputs", inputs)
         post = self._posterior
         b, out = inputs.shape[1], self.out_dim
         x = inputs.to(device=self.device, dtype=torch.float64)

@@ -18,9 +18,9 @@ from typing import Sequence
 
 import torch
 
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_finite
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction
 from mbrl_mujoco.models.standardize import Standardizer
-from mbrl_mujoco.models.training import check_fit_data, train
+from mbrl_mujoco.models.training import train
 
 
 def layer_sizes(in_dim: int, hidden: Sequence[int], out_dim: int) -> list[tuple[int, int]]:
@@ -102,7 +102,7 @@ class NeuralModel(DynamicsModel):
     def fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> FitReport:
         """Train every seed's model on its `inputs (S × N × in)`, `targets (S × N × out)`, warm-starting from the
         last fit. Report arrays are `(S,)` for a single network, `(S × E)` for an ensemble."""
-        check_fit_data(inputs, targets, n_seeds=self.n_seeds, in_dim=self.in_dim, out_dim=self.out_dim)
+        self.check_fit_data(inputs, targets, min_rows=2)  # one row to train on, one to validate on
         inputs = inputs.to(device=self.device, dtype=self.dtype)
         targets = targets.to(device=self.device, dtype=self.dtype)
         if self.config.standardize:
@@ -120,9 +120,7 @@ class NeuralModel(DynamicsModel):
     def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
         """Predicted observation change for `inputs (S × B × in)`: mean, epistemic and aleatoric `(S × B × out)`
         or None; with `variance=False` only the mean is computed (the planner's path)."""
-        if inputs.dim() != 3 or inputs.shape[0] != self.n_seeds or inputs.shape[2] != self.in_dim:
-            raise ValueError(f"queries must have shape (S={self.n_seeds} × B × {self.in_dim}), got {tuple(inputs.shape)}")
-        check_finite("queries", inputs)
+        self.check_queries(inputs)
         x = inputs.to(device=self.device, dtype=self.dtype)
         with torch.no_grad():
             if self.scalers is None:

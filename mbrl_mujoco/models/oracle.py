@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_finite
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.tasks import Task
 
@@ -40,10 +40,7 @@ class Oracle(DynamicsModel):
 
     def fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> FitReport:
         """Learns nothing. Checks its inputs as every model does, so that bad data fails the same way everywhere."""
-        check_finite("inputs", inputs)
-        check_finite("targets", targets)
-        if inputs.shape[1] == 0:
-            raise ValueError("cannot fit on an empty buffer: inputs have no rows")
+        self.check_fit_data(inputs, targets)
         zeros = np.zeros(self.n_seeds)
         return FitReport(epochs=np.zeros(self.n_seeds, dtype=np.int64), train_loss=zeros, val_loss=zeros.copy())
 

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from mbrl_mujoco.config import TrainConfig
-from mbrl_mujoco.models.base import FitReport, ModelDiverged, check_finite
+from mbrl_mujoco.models.base import FitReport, ModelDiverged
 
 Objective = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 """`objective(x (S × b × in), y (S × b × out), live (S,) bool) -> loss (P,)`: one loss per member. `live` says
@@ -34,22 +34,6 @@ which seeds still train; the objective may draw from those seeds' generators onl
 _ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-7
 """Keras' Adam epsilon; torch's default is 1e-8."""
-
-
-def check_fit_data(inputs: torch.Tensor, targets: torch.Tensor, *, n_seeds: int, in_dim: int, out_dim: int) -> None:
-    """Raise ValueError unless `inputs (S × N × in_dim)` and `targets (S × N × out_dim)` are finite, agree, and
-    hold at least two rows (one to train on, one to validate on)."""
-    for name, array, dim in (("inputs", inputs, in_dim), ("targets", targets, out_dim)):
-        if array.dim() != 3 or array.shape[0] != n_seeds or array.shape[2] != dim:
-            raise ValueError(f"{name} must have shape (S={n_seeds} × N × {dim}), got {tuple(array.shape)}")
-    if inputs.shape[1] != targets.shape[1]:
-        raise ValueError(f"inputs and targets must have the same number of rows, got {inputs.shape[1]} and {targets.shape[1]}")
-    if inputs.shape[1] == 0:
-        raise ValueError("cannot fit on an empty buffer: inputs and targets have 0 rows; collect transitions first")
-    if inputs.shape[1] < 2:
-        raise ValueError(f"fitting needs at least 2 transitions (one to train on, one to validate on), got {inputs.shape[1]}")
-    check_finite("inputs", inputs)
-    check_finite("targets", targets)
 
 
 def train(
