@@ -245,7 +245,7 @@ _FIXED_KEYS = {"env", "profile", "seeds", "device", "backend", "model.name"}
 """Fields that have their own command-line flags; `--set` refuses them so that a config has one source for each."""
 
 
-def override_keys(config: RunConfig | None = None) -> list[str]:
+def override_keys() -> list[str]:
     """Every key `--set` accepts (task options are `task_options.<constructor argument>`)."""
 
     def walk(cls: type, prefix: str) -> list[str]:
@@ -328,9 +328,9 @@ def _task_option_types(env: str) -> dict[str, Any]:
     """Constructor arguments of the task `env`, name → the type of its default (str where it has none)."""
     import inspect
 
-    from mbrl_mujoco.tasks import get_task
+    from mbrl_mujoco.tasks import task_class
 
-    cls = type(get_task(env))
+    cls = task_class(env)
     params = {}
     for p in list(inspect.signature(cls.__init__).parameters.values())[1:]:
         if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+DEFAULT_RESULTS = "runs/results.db"
+"""Where every command reads and writes the results store unless told otherwise (`--results`)."""
+
 
 def positive_int(text: str) -> int:
     """argparse type: an integer ≥ 1, with a message naming what was given."""

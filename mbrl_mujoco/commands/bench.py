@@ -9,11 +9,10 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from mbrl_mujoco.commands import seed_list
+from mbrl_mujoco.commands import DEFAULT_RESULTS, seed_list
 
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
 
-DEFAULT_RESULTS = "runs/results.db"
 EXECUTORS = ("local", "ray")
 
 

@@ -6,11 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from mbrl_mujoco.commands import DEFAULT_RESULTS
+
 HELP = "plot learning curves (one PNG per task and a grid of all) and compute-time bars from a results store"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--results", default="runs/results.db", help="results store (default: runs/results.db)")
+    parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
     parser.add_argument("--env", default=None, help="only this task (default: every task in the store)")
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the figures (created if missing)")
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all)")

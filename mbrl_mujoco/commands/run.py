@@ -9,7 +9,7 @@ from typing import Callable
 
 import numpy as np
 
-from mbrl_mujoco.commands import positive_int, seed_list
+from mbrl_mujoco.commands import DEFAULT_RESULTS, positive_int, seed_list
 from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent, Observer
 from mbrl_mujoco.models import MODEL_NAMES
@@ -19,7 +19,6 @@ from mbrl_mujoco.viz.record_options import add_record_arguments, record_observer
 
 HELP = "Run one cell (task × model × seeds) of the benchmark and store every episode."
 
-DEFAULT_RESULTS = Path("runs/results.db")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", choices=PROFILES, default="paper", help="paper (faithful, default) or quick (laptop-sized)")
     parser.add_argument("--device", choices=DEVICES, default="auto", help="auto (cuda if visible, default), cpu or cuda")
     parser.add_argument("--backend", choices=BACKENDS, default="mujoco", help="simulator (default mujoco)")
-    parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS, metavar="PATH", help=f"results store (default {DEFAULT_RESULTS})")
+    parser.add_argument("--results", type=Path, default=Path(DEFAULT_RESULTS), metavar="PATH", help=f"results store (default {DEFAULT_RESULTS})")
     parser.add_argument("--no-store", action="store_true", help="store nothing (a dry run that still prints the returns)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",

@@ -6,13 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from mbrl_mujoco.commands import DEFAULT_RESULTS
+
 HELP = "print the results tables (paper's Table 1 layout) from a results store, opened read-only"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from mbrl_mujoco.viz.tables import FORMATS
 
-    parser.add_argument("--results", default="runs/results.db", help="results store (default: runs/results.db)")
+    parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
     parser.add_argument("--format", default="markdown", choices=FORMATS, help="output format (default: markdown)")
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all, one section each)")
     parser.add_argument("--backend", default="all", help="only runs of this backend (default: all, one section each)")
