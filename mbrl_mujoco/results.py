@@ -472,24 +472,12 @@ def _check_header(path: Path) -> None:
 
 
 def cell_of(config: dict[str, Any]) -> dict[str, str]:
-    """The cell keys (env, model, backend, profile) of a resolved configuration dictionary.
-
-    Accepts `env` or `task` for the task, and `model` as a name or as a model section with a `name`.
-    """
-    def pick(*keys: str) -> Any:
-        for key in keys:
-            if key in config:
-                return config[key]
-        return None
-
-    model = pick("model")
-    if isinstance(model, dict):
-        model = model.get("name")
-    cell = {"env": pick("env", "task"), "model": model, "backend": pick("backend"), "profile": pick("profile")}
-    missing = [key for key, value in cell.items() if not value]
-    if missing:
-        raise ValueError(f"configuration lacks the cell keys {', '.join(missing)} (needs env, model, backend, profile)")
-    return {key: str(value) for key, value in cell.items()}
+    """The cell keys (env, model, backend, profile) of a resolved configuration dictionary (`config_to_dict`)."""
+    try:
+        return {"env": config["env"], "model": config["model"]["name"], "backend": config["backend"],
+                "profile": config["profile"]}
+    except (KeyError, TypeError) as err:
+        raise ValueError(f"configuration lacks the cell keys env, model.name, backend and profile ({err!r})") from None
 
 
 class StoreWriter(BaseObserver):

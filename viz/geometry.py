@@ -146,21 +146,20 @@ class TaskPoint:
     label: str
 
 
-def resolve_point(model: mujoco.MjModel, candidates: tuple[str, ...]) -> TaskPoint:
-    """The first of `candidates` the model has: 'site:NAME', 'body:NAME', or 'tip:BODY' (the far end of the body's
+def resolve_point(model: mujoco.MjModel, point: str) -> TaskPoint:
+    """The task point 'site:NAME' (a site), 'body:NAME' (a body's origin) or 'tip:NAME' (the far end of the body's
     longest capsule or cylinder, along its axis from the body's origin)."""
-    for candidate in candidates:
-        kind, _, name = candidate.partition(":")
-        if kind == "site" and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) >= 0:
-            site = model.site(name)
-            return TaskPoint(int(site.bodyid[0]), site.pos.copy(), candidate)
-        if kind == "body" and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0:
-            return TaskPoint(int(model.body(name).id), np.zeros(3), candidate)
-        if kind == "tip" and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0:
-            return _body_tip(model, int(model.body(name).id), candidate)
-        if kind not in ("site", "body", "tip"):
-            raise ValueError(f"task point {candidate!r} must start with 'site:', 'body:' or 'tip:'")
-    raise ValueError(f"the model has none of the task points {candidates}")
+    kind, _, name = point.partition(":")
+    kinds = {"site": mujoco.mjtObj.mjOBJ_SITE, "body": mujoco.mjtObj.mjOBJ_BODY, "tip": mujoco.mjtObj.mjOBJ_BODY}
+    if kind not in kinds:
+        raise ValueError(f"task point {point!r} must start with 'site:', 'body:' or 'tip:'")
+    if mujoco.mj_name2id(model, kinds[kind], name) < 0:
+        raise ValueError(f"the model has no {'site' if kind == 'site' else 'body'} named {name!r} (task point {point!r})")
+    if kind == "site":
+        site = model.site(name)
+        return TaskPoint(int(site.bodyid[0]), site.pos.copy(), point)
+    body = int(model.body(name).id)
+    return _body_tip(model, body, point) if kind == "tip" else TaskPoint(body, np.zeros(3), point)
 
 
 def _body_tip(model: mujoco.MjModel, body: int, label: str) -> TaskPoint:
@@ -236,9 +235,10 @@ configuration after the planned step, used for what the observation does not hol
 
 @dataclass(frozen=True)
 class TaskView:
-    """How the recorder shows one task in 3D: the traced point's candidates and the observation → qpos map."""
+    """How the recorder shows one task in 3D: the traced point (see `resolve_point`) and the observation → qpos
+    map."""
 
-    point: tuple[str, ...]
+    point: str
     qpos_from_obs: Callable[[Task], QposFromObs]
 
 
@@ -295,12 +295,12 @@ def _planar_runner(task: Task) -> QposFromObs:
 
 
 TASK_VIEWS: dict[str, TaskView] = {
-    "pendulum": TaskView(("site:tip", "tip:pole"), _pendulum),
-    "inverted_pendulum": TaskView(("site:tip", "tip:pole"), _inverted_pendulum),
-    "inverted_double_pendulum": TaskView(("site:tip", "tip:pole2"), _inverted_double_pendulum),
-    "reacher": TaskView(("site:fingertip", "body:fingertip"), _reacher),
-    "hopper": TaskView(("body:torso",), _planar_runner),
-    "half_cheetah": TaskView(("body:torso",), _planar_runner),
+    "pendulum": TaskView("site:tip", _pendulum),
+    "inverted_pendulum": TaskView("tip:pole", _inverted_pendulum),
+    "inverted_double_pendulum": TaskView("site:tip", _inverted_double_pendulum),
+    "reacher": TaskView("site:fingertip", _reacher),
+    "hopper": TaskView("body:torso", _planar_runner),
+    "half_cheetah": TaskView("body:torso", _planar_runner),
 }
 
 
