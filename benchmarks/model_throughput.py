@@ -30,29 +30,17 @@ import torch
 from benchmarks._common import peak_memory_mib, print_table, timing
 from mbrl_mujoco.config import PAPER_HIDDEN, ModelConfig, TrainConfig
 from mbrl_mujoco.models import LEARNT_MODELS, model_class
+from mbrl_mujoco.models.concrete_dropout import ConcreteDropoutNN
+from mbrl_mujoco.tasks import TASK_NAMES, get_task
 
-# (observation, action) dimensions, used where the task module has not landed yet.
-TASK_DIMS = {
-    "pendulum": (3, 1),
-    "inverted_pendulum": (4, 1),
-    "inverted_double_pendulum": (9, 1),
-    "reacher": (10, 2),
-    "hopper": (11, 3),
-    "half_cheetah": (17, 6),
-}
 QUICK_TASKS = ("pendulum", "reacher", "half_cheetah")
 SEQUENCES, BUFFER, MEMBERS, MC_SAMPLES = 500, 2000, 5, 20
 
 
 def task_dims(name: str) -> tuple[int, int]:
-    """(obs_dim, act_dim) of the task, from its module if it exists."""
-    try:
-        from mbrl_mujoco.tasks import get_task
-
-        task = get_task(name)
-        return task.obs_dim, task.act_dim
-    except (ImportError, AttributeError, FileNotFoundError, ValueError):
-        return TASK_DIMS[name]
+    """(obs_dim, act_dim) of the task."""
+    task = get_task(name)
+    return task.obs_dim, task.act_dim
 
 
 def model_config(model: str, task: str) -> ModelConfig:
@@ -65,14 +53,14 @@ def dense_flops_per_row(model, *, training: bool) -> float:
     sizes = getattr(model, "sizes", None)
     if sizes is None:
         return None
-    if not training and type(model).__name__ == "ConcreteDropoutNN":
+    if not training and isinstance(model, ConcreteDropoutNN):
         sizes = sizes[:-1]  # the planner's path skips the log-variance head
     return 2.0 * sum(fan_in * fan_out for fan_in, fan_out in sizes)
 
 
 def rows_per_query(model) -> int:
     """How many network rows one query row costs: E members, T passes, or 1."""
-    if type(model).__name__ == "ConcreteDropoutNN":
+    if isinstance(model, ConcreteDropoutNN):
         return model.config.mc_samples
     return getattr(model, "members", 1)
 
@@ -173,7 +161,7 @@ def bench_case(model_name: str, task: str, *, seeds: int, device, dtype, repeats
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK_TASKS)}; fewer repeats")
-    parser.add_argument("--tasks", default=None, help=f"comma-separated, from {', '.join(TASK_DIMS)}")
+    parser.add_argument("--tasks", default=None, help=f"comma-separated, from {', '.join(TASK_NAMES)}")
     parser.add_argument("--models", default=",".join(LEARNT_MODELS), help="comma-separated model names")
     parser.add_argument("--seeds", type=int, default=1, help="seeds S batched in each call (the benchmark uses 5)")
     parser.add_argument("--device", default="cpu")
@@ -182,10 +170,10 @@ def main(argv=None) -> None:
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's choice)")
     args = parser.parse_args(argv)
 
-    tasks = args.tasks.split(",") if args.tasks else (QUICK_TASKS if args.quick else tuple(TASK_DIMS))
-    unknown = [t for t in tasks if t not in TASK_DIMS]
+    tasks = args.tasks.split(",") if args.tasks else (QUICK_TASKS if args.quick else TASK_NAMES)
+    unknown = [t for t in tasks if t not in TASK_NAMES]
     if unknown:
-        parser.error(f"unknown task(s) {unknown}; valid: {', '.join(TASK_DIMS)}")
+        parser.error(f"unknown task(s) {unknown}; valid: {', '.join(TASK_NAMES)}")
     device, dtype = torch.device(args.device), getattr(torch, args.dtype)
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+from mbrl_mujoco.models import LEARNT_MODELS
 from mbrl_mujoco.results import SAMPLE_EFFICIENCY_FRACTION, CellSummary
 
 FORMATS = ("markdown", "latex", "csv", "json")
@@ -167,7 +168,7 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
     """Our returns beside the paper's Table 1, and each model's rank (ours / the paper's) among the five, for
     the tasks of one (profile, backend) group. A rank needs all five models on the task; else it is —."""
     envs = [e for e in dict.fromkeys(c.env for c in cells) if e in PAPER_TABLE1]
-    models = list(PAPER_TABLE1["pendulum"]) + [m for m in REFERENCE_MODELS if any(c.model == m for c in cells)]
+    models = [*LEARNT_MODELS, *(m for m in REFERENCE_MODELS if any(c.model == m for c in cells))]
     ours = {(c.model, c.env): c for c in cells}
     best = best_models(cells)
     profile, backend = cells[0].profile, cells[0].backend
@@ -196,7 +197,7 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
         Table(title=f"Ranking of the five models ({where})",
               note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models have run on "
                    "all the task's seeds",
-              models=list(PAPER_TABLE1["pendulum"]), envs=envs, cells=ranks),
+              models=list(LEARNT_MODELS), envs=envs, cells=ranks),
     ]
 
 
