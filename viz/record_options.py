@@ -76,7 +76,7 @@ def check_record_path(path: str | os.PathLike) -> Path:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Command-line glue (ARGUMENT_HOOKS and OBSERVER_FACTORIES of mbrl_mujoco.commands.run)
+# Command-line glue, used by mbrl_mujoco.commands.run
 
 
 def _argument_type(check):
@@ -106,7 +106,7 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--record-seed", type=int, metavar="SEED", help="which of the run's seeds to record (default: the first)")
 
 
-def record_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> RerunRecorder | None:
+def record_observer(args: argparse.Namespace, config: RunConfig) -> RerunRecorder | None:
     """The recorder that the arguments ask for, or None; a choice the run cannot satisfy exits with a usage error."""
     parser: argparse.ArgumentParser = args.run_parser
     if args.record is None:

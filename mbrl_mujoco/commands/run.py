@@ -5,20 +5,18 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS, positive_int, seed_list
 from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
-from mbrl_mujoco.events import BaseObserver, EpisodeEvent, Observer
+from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 from mbrl_mujoco.models import MODEL_NAMES
 from mbrl_mujoco.sim import BACKENDS
 from mbrl_mujoco.tasks import TASK_NAMES
 from mbrl_mujoco.viz.record_options import add_record_arguments, record_observer
 
 HELP = "Run one cell (task × model × seeds) of the benchmark and store every episode."
-
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,8 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--threads", type=positive_int, help="torch CPU threads (default: torch's own choice)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    for hook in ARGUMENT_HOOKS:
-        hook(parser)
+    add_record_arguments(parser)
     parser.set_defaults(run_parser=parser)
 
 
@@ -86,30 +83,15 @@ class _Collect(BaseObserver):
         self.returns.append(np.asarray(event.returns))
 
 
-def _store_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> Observer | None:
-    if args.no_store:
-        return None
-    from mbrl_mujoco.results import ResultsStore, StoreError, StoreWriter
+def _open_store(args: argparse.Namespace):
+    """The results store of `--results`, created with its folder if missing; a usage error if it cannot be used."""
+    from mbrl_mujoco.results import ResultsStore, StoreError
 
     try:
         args.results.parent.mkdir(parents=True, exist_ok=True)
-        context["store"] = ResultsStore(args.results)
+        return ResultsStore(args.results)
     except (StoreError, OSError) as err:
         args.run_parser.error(f"cannot use results store {args.results}: {err}")
-    return StoreWriter(context["store"], config_to_dict(config), config.seeds, config_hash=config_hash(config))
-
-
-def _progress_observer(args: argparse.Namespace, config: RunConfig, context: dict) -> Observer | None:
-    return None if args.no_progress else ProgressBar(config)
-
-
-ObserverFactory = Callable[[argparse.Namespace, RunConfig, dict], "Observer | None"]
-OBSERVER_FACTORIES: list[ObserverFactory] = [_store_observer, _progress_observer, record_observer]
-"""What the run reports to, each built from the arguments (None: not wanted). A new observer (e.g. a rerun recorder
-for `--record PATH.rrd`) is one ARGUMENT_HOOKS entry adding its flag plus one factory here. `context` holds what
-the factories opened (the store, under "store"), for main() to close. They are built last to first, so that every
-check of the arguments runs before the store file is created."""
-ARGUMENT_HOOKS: list[Callable[[argparse.ArgumentParser], None]] = [add_record_arguments]
 
 
 def main(args: argparse.Namespace) -> int:
@@ -118,19 +100,23 @@ def main(args: argparse.Namespace) -> int:
         config = resolve(args)
     except ValueError as err:
         parser.error(str(err))  # exits with status 2 before any work
-    context: dict = {}
-    built = [factory(args, config, context) for factory in reversed(OBSERVER_FACTORIES)]
-    observers = [o for o in reversed(built) if o is not None]
+    # Every option is checked before the store file is created: the recorder's options first.
+    recorder = record_observer(args, config)
+    progress = None if args.no_progress else ProgressBar(config)
+    store = None if args.no_store else _open_store(args)
     if args.threads is not None:
         import torch
 
         torch.set_num_threads(args.threads)
 
     from mbrl_mujoco.loop import run_cell
+    from mbrl_mujoco.results import StoreWriter
 
+    writer = None if store is None else StoreWriter(store, config_to_dict(config), config.seeds,
+                                                    config_hash=config_hash(config))
     collect = _Collect()
     try:
-        run_cell(config, [*observers, collect])
+        run_cell(config, [o for o in (writer, progress, recorder, collect) if o is not None])
     except KeyboardInterrupt:
         print("\ninterrupted; the episodes finished so far are stored", file=sys.stderr)
         return 130
@@ -138,8 +124,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"run failed after {len(collect.returns)} episodes: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
     finally:
-        if "store" in context:
-            context["store"].close()
+        if store is not None:
+            store.close()
     _summary(config, np.stack(collect.returns), None if args.no_store else args.results)
     return 0
 
