@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import unicodedata
 
 DEFAULT_RESULTS = "runs/results.db"
 """Where every command reads and writes the results store unless told otherwise (`--results`)."""
@@ -30,3 +31,16 @@ def seed_list(text: str) -> tuple[int, ...]:
     if len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(f"seeds must be distinct, got {text!r}")
     return seeds
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    """The lines of an aligned markdown table. Widths count printed columns: combining marks (the dot of θ̇)
+    take none."""
+    def width(text: str) -> int:
+        return sum(not unicodedata.combining(ch) for ch in text)
+
+    lines = [header, *rows]
+    widths = [max(width(line[i]) for line in lines) for i in range(len(header))]
+    out = ["| " + " | ".join(c + " " * (w - width(c)) for c, w in zip(line, widths)) + " |" for line in lines]
+    out.insert(1, "| " + " | ".join("-" * w for w in widths) + " |")
+    return out

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from mbrl_mujoco.commands import positive_int
+from mbrl_mujoco.commands import markdown_table, positive_int
 from mbrl_mujoco.crosscheck import CrosscheckConfig, compare_engines
 from mbrl_mujoco.tasks import TASK_NAMES, get_task
 
@@ -34,13 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=("table", "json"), default="table", help="markdown tables (default) or JSON")
 
 
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    widths = [max(len(line[i]) for line in [header, *rows]) for i in range(len(header))]
-    lines = ["| " + " | ".join(c.ljust(w) for c, w in zip(line, widths)) + " |" for line in [header, *rows]]
-    lines.insert(1, "| " + " | ".join("-" * w for w in widths) + " |")
-    return lines
-
-
 def format_tables(results: list[dict]) -> str:
     """Per task a table of disagreement per dimension, then one table of random-policy returns."""
     out = []
@@ -55,7 +48,8 @@ def format_tables(results: list[dict]) -> str:
             [name, *(f"{result[kind][name][stat]:.3g}" for kind in ("one_step", "multi_step") for stat in ("median", "p95"))]
             for name in result["one_step"]
         ]
-        out += _table(["dimension", "1-step median", "1-step p95", f"{steps}-step median", f"{steps}-step p95"], rows)
+        header = ["dimension", "1-step median", "1-step p95", f"{steps}-step median", f"{steps}-step p95"]
+        out += markdown_table(header, rows)
         out.append("")
     out.append("## random-policy returns (the paper's reward over one episode of the task's horizon)")
     out.append("")
@@ -65,7 +59,7 @@ def format_tables(results: list[dict]) -> str:
             rows.append(
                 [result["task"], engine, str(len(stats["values"])), f"{stats['median']:.4g}", f"{stats['mean']:.4g}", f"{stats['std']:.3g}"]
             )
-    out += _table(["task", "engine", "episodes", "median", "mean", "std"], rows)
+    out += markdown_table(["task", "engine", "episodes", "median", "mean", "std"], rows)
     return "\n".join(out)
 
 

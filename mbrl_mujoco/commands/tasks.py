@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import unicodedata
 
+from mbrl_mujoco.commands import markdown_table
 from mbrl_mujoco.tasks import TASK_NAMES, Task, get_task
 
 HELP = "List the tasks: observation and action sizes, action box, dt, horizon, episodes, the paper's reward."
@@ -52,21 +52,13 @@ def _box_text(low: list[float], high: list[float]) -> str:
     return " × ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(low, high))
 
 
-def _width(text: str) -> int:
-    """Printed width: combining marks (the dot of θ̇) take no column."""
-    return sum(not unicodedata.combining(ch) for ch in text)
-
-
 def _table(rows: list[dict]) -> str:
-    cells = [list(_COLUMNS.values())]
+    cells = []
     for row in rows:
         text = {k: str(v) for k, v in row.items()}
         text |= {"dt": f"{row['dt']:g}", "act_low": _box_text(row["act_low"], row["act_high"])}
         cells.append([text[k] for k in _COLUMNS])
-    widths = [max(_width(line[i]) for line in cells) for i in range(len(_COLUMNS))]
-    lines = ["| " + " | ".join(c + " " * (w - _width(c)) for c, w in zip(line, widths)) + " |" for line in cells]
-    lines.insert(1, "| " + " | ".join("-" * w for w in widths) + " |")
-    return "\n".join(lines)
+    return "\n".join(markdown_table(list(_COLUMNS.values()), cells))
 
 
 def main(args: argparse.Namespace) -> int:
