@@ -66,3 +66,10 @@ def test_a_task_that_fails_to_load_is_named_and_the_others_still_listed(capsys, 
     out = capsys.readouterr()
     assert [row["name"] for row in json.loads(out.out)] == [n for n in TASK_NAMES if n != "hopper"]
     assert "task 'hopper' could not be loaded: ValueError('broken MJCF')" in out.err
+
+
+def test_markdown_table_aligns_printed_columns():
+    from mbrl_mujoco.commands import markdown_table
+
+    lines = markdown_table(["a", "reward"], [["θ̇", "-1"], ["xy", "-10.5"]])  # θ̇ is θ and a combining dot
+    assert lines == ["| a  | reward |", "| -- | ------ |", "| θ̇  | -1     |", "| xy | -10.5  |"]
