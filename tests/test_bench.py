@@ -297,9 +297,13 @@ def _finished_one_and_midway_through_another(db: Path) -> bool:
         ("--models", "det_nn,bnn", "unknown model 'bnn'; valid models: " + ", ".join(MODEL_NAMES)),
         ("--envs", " , ", "the list of tasks is empty"),
         ("--models", "", "the list of models is empty"),
-        ("--n-seeds", "0", "--n-seeds must be at least 1, got 0"),
+        ("--n-seeds", "0", "--n-seeds: expected a positive integer, got 0"),
         ("--workers", "-1", "--workers must be 0 (run in this process) or more, got -1"),
-        ("--threads", "0", "--threads must be at least 1, got 0"),
+        ("--threads", "0", "--threads: expected a positive integer, got 0"),
+        ("--episodes", "x", "--episodes: expected a positive integer, got 'x'"),
+        ("--profile", "fast", "--profile: invalid choice: 'fast' (choose from 'paper', 'quick')"),
+        ("--backend", "bullet", "--backend: invalid choice: 'bullet' (choose from 'mujoco', 'pybullet')"),
+        ("--device", "tpu", "--device: invalid choice: 'tpu' (choose from 'auto', 'cpu', 'cuda')"),
     ],
 )
 def test_bad_options_fail_before_any_work(tmp_path, capsys, option, value, message):
@@ -309,7 +313,11 @@ def test_bad_options_fail_before_any_work(tmp_path, capsys, option, value, messa
         argv[argv.index(option) + 1] = value
     else:
         argv += [option, value]
-    assert cli_main(argv) == 2
+    try:
+        code = cli_main(argv)
+    except SystemExit as exit_:  # argparse's own checks
+        code = exit_.code
+    assert code == 2
     assert message in capsys.readouterr().err
     assert not db.exists()
 

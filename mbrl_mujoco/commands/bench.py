@@ -9,7 +9,9 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from mbrl_mujoco.commands import DEFAULT_RESULTS, seed_list
+from mbrl_mujoco.commands import DEFAULT_RESULTS, positive_int, seed_list
+from mbrl_mujoco.config import DEVICES, PROFILES
+from mbrl_mujoco.sim import BACKENDS
 
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
 
@@ -22,14 +24,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models", default="all", metavar="LIST|all",
                         help="comma-separated models, or 'all' (default: the five models and the oracle)")
     seeds = parser.add_mutually_exclusive_group()
-    seeds.add_argument("--n-seeds", type=int, default=5, help="seeds 0 … N−1 per cell, run in lockstep (default: 5)")
+    seeds.add_argument("--n-seeds", type=positive_int, default=5, help="seeds 0 … N−1 per cell, run in lockstep (default: 5)")
     seeds.add_argument("--seeds", type=seed_list, default=None, metavar="LIST",
                        help="these seeds instead, e.g. 3 or 2,3: a long cell can be run a few seeds at a time, and "
                             "`table` pools the cell's runs of disjoint seeds")
-    parser.add_argument("--profile", default="paper", help="paper (full size) or quick (minutes on a laptop)")
-    parser.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
-    parser.add_argument("--device", default="auto", help="auto, cpu or cuda (default: auto)")
-    parser.add_argument("--episodes", type=int, default=None, help="episodes per seed (default: the profile's)")
+    parser.add_argument("--profile", default="paper", choices=PROFILES,
+                        help="paper (full size, default) or quick (minutes on a laptop)")
+    parser.add_argument("--backend", default="mujoco", choices=BACKENDS, help="simulator backend (default: mujoco)")
+    parser.add_argument("--device", default="auto", choices=DEVICES, help="auto, cpu or cuda (default: auto)")
+    parser.add_argument("--episodes", type=positive_int, default=None, help="episodes per seed (default: the profile's)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a configuration value in every cell, e.g. --set planner.n_sequences=100")
     parser.add_argument("--executor", default="local", choices=EXECUTORS,
@@ -37,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=None,
                         help="local executor: worker processes (default: one per core, one on a GPU); "
                              "0 runs the cells in this process, for debugging")
-    parser.add_argument("--threads", type=int, default=None,
+    parser.add_argument("--threads", type=positive_int, default=None,
                         help="torch threads per cell (default: cores / workers locally, 1 per Ray task)")
     parser.add_argument("--ray-address", default=None, metavar="ADDR",
                         help="join this Ray cluster ('auto' or host:port); default: start a local head on 127.0.0.1")
@@ -100,12 +103,8 @@ def main(args: argparse.Namespace) -> int:
     try:
         envs = parse_names(args.envs, TASK_NAMES, "task")
         models = parse_names(args.models, MODEL_NAMES, "model")
-        if args.n_seeds < 1:
-            raise ValueError(f"--n-seeds must be at least 1, got {args.n_seeds}")
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
-        if args.threads is not None and args.threads < 1:
-            raise ValueError(f"--threads must be at least 1, got {args.threads}")
         overrides = parse_set(args.overrides)
         runner = load_runner(args.cell_runner)
         cells = grid.make_cells(envs, models, config_resolver(args, overrides))
