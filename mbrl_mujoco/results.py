@@ -601,6 +601,11 @@ class CellSummary:
     def n_episodes(self) -> int:
         return int(self.returns.shape[1])
 
+    @property
+    def pooled(self) -> bool:
+        """Whether the cell pools several runs (seeds run separately), so its wall-clock is their sum."""
+        return len(self.run_ids) > 1
+
 
 def pooled_mean_se(returns: np.ndarray) -> tuple[float, float, int]:
     """The paper's statistic: mean of every (seed, episode) return and the standard error of that pooled sample."""

@@ -131,12 +131,12 @@ def figure_compute(cells: Sequence[CellSummary], envs: Sequence[str], models: Se
             bars = ax.bar(x, heights, width=width * 0.9, color=model_style(model, models)["color"],
                           label=model_label(model), linewidth=0)
             for bar, cell in zip(bars, found):
-                if cell is not None and len(cell.run_ids) > 1:
+                if cell is not None and cell.pooled:
                     bar.set(hatch="///", edgecolor="white")
         ax.set_yscale("log")
         ax.set_xticks(np.arange(len(envs)), [TICK_LABELS.get(e, task_label(e)) for e in envs])
         ax.set_ylabel("wall-clock per episode [s]")
-        pooled = any(len(c.run_ids) > 1 for c in cells)
+        pooled = any(c.pooled for c in cells)
         ax.set_title("Compute time per episode, all seeds of a cell"
                      + ("\n(hatched: the sum of runs of a few seeds each)" if pooled else " in lockstep"))
         ax.grid(axis="x", visible=False)
