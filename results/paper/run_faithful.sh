@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The faithful paper-profile runs (the authors' choices on the paper's environments), one cell (or one seed of a
 # long cell) at a time on one core, committing the store after every finished run so that nothing finished is lost.
-# Rerunning resumes: bench skips what the store holds as done.
+# Cheapest first over all tasks: the networks, then the GP, the oracle and concrete dropout a seed at a time, so
+# that an interrupted campaign leaves whole rows on every task. Rerunning resumes: bench skips what the store holds
+# as done.
 # Usage: results/paper/run_faithful.sh [TASK ...]   (default: the four tasks of the paper's size on a CPU);
 # MBRL=path/to/mbrl-mujoco runs another install (e.g. a frozen checkout's).
 set -u
@@ -18,10 +20,10 @@ run() {  # run ENV MODEL SEEDS: one bench run, then commit the store if it chang
     done
 }
 for env in $TASKS; do
-    for model in det_nn det_ensemble anchored_ensemble oracle; do
-        run "$env" "$model" 0,1,2,3,4
-    done
-    for model in gp concrete_dropout; do
+    for model in det_nn det_ensemble anchored_ensemble; do run "$env" "$model" 0,1,2,3,4; done
+done
+for model in gp oracle concrete_dropout; do
+    for env in $TASKS; do
         for seed in 0 1 2 3 4; do run "$env" "$model" "$seed"; done
     done
 done
