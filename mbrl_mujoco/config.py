@@ -7,6 +7,7 @@ import functools
 import hashlib
 import json
 import math
+import os
 import types
 import typing
 from dataclasses import dataclass, field, fields, replace
@@ -599,8 +600,47 @@ def resolve_config(
     _validate_model(config.model)
     _validate_planner(config.planner)
     if config.task_options:
-        get_task(env, **config.task_options)  # the task validates its option values
+        task = get_task(env, **config.task_options)  # the task validates its option values
+    _check_memory(config, task.obs_dim, task.act_dim)
     return config
+
+
+def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, int]:
+    """Bytes the largest tensors of a cell will take, by the setting that sizes each: the planner's sequences and
+    their predicted states (S × N × H × (obs + act)), the network activations of one planning step (S × N ×
+    members or MC passes × widest layer, a few alive at once), and the GP's kernel matrices and factors (S ×
+    kernels × B² in float64, B = buffer_size). A lower bound of what the cell needs, good to a small factor."""
+    s, n, h = len(config.seeds), config.planner.n_sequences, config.planner.horizon
+    item = 8 if config.dtype == "float64" else 4
+    model = config.model
+    estimate = {"planner.n_sequences × planner.horizon": s * n * h * (obs_dim + act_dim) * item}
+    if model.name in NN_MODELS:
+        passes = model.mc_samples if model.name == "concrete_dropout" else model.members
+        estimate["model.hidden × planner.n_sequences"] = 4 * s * n * passes * max(model.hidden) * item
+    if model.name == "gp":
+        kernels = 1 if model.gp_kernel == "shared" else obs_dim
+        estimate["buffer_size"] = 3 * s * kernels * config.buffer_size ** 2 * 8
+    return estimate
+
+
+def _physical_memory() -> int | None:
+    """This machine's RAM in bytes, None where the OS does not say."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(config: RunConfig, obs_dim: int, act_dim: int) -> None:
+    """Refuse a configuration whose tensors alone would exceed this machine's memory, naming the setting, before
+    anything is created (a store, a process) rather than failing (or swapping) hours into a grid."""
+    ram = _physical_memory()
+    estimate = memory_estimate(config, obs_dim, act_dim)
+    key, need = max(estimate.items(), key=lambda item: item[1])
+    if ram is not None and sum(estimate.values()) > ram:
+        raise ValueError(f"{config.env}/{config.model.name} would need at least {sum(estimate.values()) / 2**30:.1f} "
+                         f"GiB, more than this machine's {ram / 2**30:.1f} GiB; most of it ({need / 2**30:.1f} GiB) "
+                         f"from {key}: lower it (or run fewer seeds at a time, --seeds)")
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:

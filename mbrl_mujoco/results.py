@@ -9,15 +9,22 @@ Nothing is unpickled: configurations, diagnostics and timings are stored as JSON
 Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA application_id` marks the file as ours):
 
     runs(id, env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds, versions_json, git_rev,
-         device, host, pid, status ∈ {running, done, failed}, error, started_at, finished_at,
-         time_planning, time_training, time_simulation, time_wall)
-    episodes(run_id, seed, episode, return, wall_s, timing_json, diagnostics_json)  PRIMARY KEY (run_id, seed, episode)
+         device, host, pid, status ∈ {running, done, failed, interrupted}, error, started_at, finished_at,
+         time_planning, time_training, time_simulation, time_wall, checksum)
+    episodes(run_id, seed, episode, return, wall_s, timing_json, diagnostics_json, checksum)
+        PRIMARY KEY (run_id, seed, episode)
+
+Every row carries a checksum of its other columns (`row_checksum`), checked whenever it is read, and SQLite's
+integrity check runs on every opening: a damaged file (a flipped bit, a tampered value) is refused with an error
+naming it, never read as a different result. Version 1 (no checksums, no 'interrupted') is read as it is and
+upgraded in one transaction the first time it is opened for writing.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import json
 import math
 import os
@@ -38,9 +45,13 @@ from mbrl_mujoco.config import (IDENTITY_EXEMPT, canonical_json, config_from_dic
                                 held_variants, variant_label)
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""Schema versions this release reads; a writable opening upgrades an older one to SCHEMA_VERSION."""
 APPLICATION_ID = 0x4D42524C  # "MBRL": tells our stores apart from any other SQLite file
-STATUSES = ("running", "done", "failed")
+STATUSES = ("running", "done", "failed", "interrupted")
+DAMAGE = (sqlite3.DatabaseError, UnicodeDecodeError)
+"""What SQLite (or the text decoding of what it returns) raises on a damaged file."""
 CELL_KEYS = ("env", "model", "backend", "profile")
 """A cell of the grid: the run's identity besides its configuration hash."""
 
@@ -63,14 +74,15 @@ CREATE TABLE runs (
     device TEXT,
     host TEXT,
     pid INTEGER,
-    status TEXT NOT NULL CHECK (status IN ('running', 'done', 'failed')),
+    status TEXT NOT NULL CHECK (status IN ('running', 'done', 'failed', 'interrupted')),
     error TEXT,
     started_at REAL NOT NULL,
     finished_at REAL,
     time_planning REAL,
     time_training REAL,
     time_simulation REAL,
-    time_wall REAL
+    time_wall REAL,
+    checksum TEXT
 );
 CREATE INDEX runs_cell ON runs (env, model, backend, profile, config_hash);
 CREATE TABLE episodes (
@@ -81,6 +93,7 @@ CREATE TABLE episodes (
     wall_s REAL,
     timing_json TEXT NOT NULL,
     diagnostics_json TEXT NOT NULL,
+    checksum TEXT,
     PRIMARY KEY (run_id, seed, episode)
 );
 """
@@ -94,10 +107,11 @@ def transaction(conn: sqlite3.Connection):
     conn.execute("BEGIN IMMEDIATE")
     try:
         yield conn
+        conn.execute("COMMIT")
     except BaseException:
-        conn.execute("ROLLBACK")
+        if conn.in_transaction:  # SQLite itself rolls back after some errors (a full disk)
+            conn.execute("ROLLBACK")
         raise
-    conn.execute("COMMIT")
 
 
 COLUMNS = {
@@ -111,6 +125,39 @@ COLUMNS = {
 
 class StoreError(Exception):
     """A results store that cannot be opened or used as asked (missing folder, foreign or corrupt file, version)."""
+
+
+class StoreWriteError(StoreError):
+    """A write the store's file refused (a full disk, a lock held too long, a number out of SQLite's range): none
+    of it was stored, and everything stored before is intact."""
+
+
+class CellTaken(StoreError):
+    """A cell that another run holds: finished, or being written by a live process (`ResultsStore.start_run`)."""
+
+    def __init__(self, label: str, run: RunRecord):
+        self.run = run
+        what = "finished it" if run.status == "done" else "is running it"
+        super().__init__(f"{label}: pid {run.pid} on {run.host} {what} (run {run.id})")
+
+
+def row_checksum(values: Iterable[Any]) -> str:
+    """What a row stores in its `checksum` column: BLAKE2b (64 bits) of the `repr` of its other values, in
+    `COLUMNS` order (exact for floats, and telling text from the bytes a damaged file may hold instead)."""
+    return hashlib.blake2b(repr(tuple(values)).encode(), digest_size=8).hexdigest()
+
+
+def _write_failure(err: Exception) -> str:
+    """Why a write failed, and what to do, in a user's words."""
+    name = getattr(err, "sqlite_errorname", "")
+    if name == "SQLITE_FULL":
+        return f"the disk is full ({err}); free some space and run the same command again"
+    if name in ("SQLITE_BUSY", "SQLITE_LOCKED"):
+        return (f"another process held the store's lock too long ({err}); run the same command again once it is "
+                "done (or, for concurrent benches, put the store on a local disk)")
+    if isinstance(err, OverflowError):
+        return f"a number is outside SQLite's 64-bit integer range ({err})"
+    return str(err)
 
 
 @functools.lru_cache(maxsize=1)
@@ -270,6 +317,7 @@ class ResultsStore:
             except sqlite3.Error as err:
                 conn.close()
                 raise StoreError(f"cannot create results store {path}: {err}") from err
+            self.version = SCHEMA_VERSION
         try:
             conn.execute("PRAGMA journal_mode = WAL")
         except sqlite3.Error as err:
@@ -280,10 +328,10 @@ class ResultsStore:
     def _connect(self, target: str) -> sqlite3.Connection:
         try:
             conn = sqlite3.connect(target, uri=target.startswith("file:"), timeout=30.0, isolation_level=None)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA foreign_keys = ON")
         except sqlite3.Error as err:
             raise StoreError(f"cannot open results store {self.path}: {err}") from err
-        conn.row_factory = sqlite3.Row
-        conn.execute("PRAGMA foreign_keys = ON")
         return conn
 
     def _check(self, conn: sqlite3.Connection) -> None:
@@ -291,26 +339,28 @@ class ResultsStore:
             app_id = conn.execute("PRAGMA application_id").fetchone()[0]
             version = conn.execute("PRAGMA user_version").fetchone()[0]
             tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        except sqlite3.DatabaseError as err:
+        except DAMAGE as err:
             conn.close()
             raise StoreError(f"{self.path} is not a results store (corrupt or not SQLite: {err})") from err
         if app_id != APPLICATION_ID or not {"runs", "episodes"} <= tables:
             conn.close()
             raise StoreError(f"{self.path} is an SQLite file but not an mbrl-mujoco results store; pick another path")
-        if version != SCHEMA_VERSION:
+        if version not in READABLE_VERSIONS:
             conn.close()
             raise StoreError(
-                f"results store {self.path} has schema version {version}; this mbrl-mujoco reads version "
-                f"{SCHEMA_VERSION}. Use the mbrl-mujoco release that wrote it, or write to a new store"
+                f"results store {self.path} has schema version {version}; this mbrl-mujoco reads versions "
+                f"{', '.join(map(str, READABLE_VERSIONS))}. Use the mbrl-mujoco release that wrote it, or write to "
+                "a new store"
             )
         try:
             for table, expected in COLUMNS.items():
                 have = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
+                expected += ("checksum",) if version >= 2 else ()
                 if missing := [c for c in expected if c not in have]:
                     raise StoreError(f"results store {self.path} is damaged: its table {table} lacks the columns "
                                      f"{', '.join(missing)}; restore the file from a copy")
-            verdict = [row[0] for row in conn.execute("PRAGMA quick_check")]
-        except sqlite3.DatabaseError as err:
+            verdict = [row[0] for row in conn.execute("PRAGMA integrity_check")]
+        except DAMAGE as err:
             verdict = [str(err)]
         except StoreError:
             conn.close()
@@ -319,6 +369,37 @@ class ResultsStore:
             conn.close()
             raise StoreError(f"results store {self.path} is damaged (SQLite's integrity check: {verdict[0]}); "
                              "restore it from a copy (a committed store: git checkout)")
+        self.version = version
+        if version < SCHEMA_VERSION and not self.readonly:
+            try:
+                self._upgrade(conn)
+            except StoreError:
+                conn.close()
+                raise
+
+    def _upgrade(self, conn: sqlite3.Connection) -> None:
+        """Version 1 → 2 in one transaction: both tables rebuilt (SQLite cannot change a CHECK constraint in place)
+        with 'interrupted' among the statuses and every row's checksum; run ids and their sequence are kept."""
+        conn.execute("PRAGMA foreign_keys = OFF")  # it cannot change inside a transaction
+        try:
+            with self._transaction(f"the upgrade to schema version {SCHEMA_VERSION}", conn):
+                seq = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'runs'").fetchone()
+                conn.execute("DROP INDEX runs_cell")
+                for table in COLUMNS:
+                    conn.execute(f"ALTER TABLE {table} RENAME TO old_{table}")
+                for statement in filter(str.strip, _SCHEMA.split(";")):
+                    conn.execute(statement)
+                for table, columns in COLUMNS.items():
+                    names = ", ".join(columns)
+                    conn.execute(f"INSERT INTO {table} ({names}) SELECT {names} FROM old_{table}")
+                    conn.execute(f"DROP TABLE old_{table}")
+                    _seal(conn, table)
+                if seq is not None:
+                    conn.execute("UPDATE sqlite_sequence SET seq = ? WHERE name = 'runs'", (seq[0],))
+                conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+        finally:
+            conn.execute("PRAGMA foreign_keys = ON")
+        self.version = SCHEMA_VERSION
 
     def close(self) -> None:
         if not self.readonly:
@@ -344,6 +425,18 @@ class ResultsStore:
             raise StoreError(f"results store {self.path} was opened read-only")
         return self._conn
 
+    @contextlib.contextmanager
+    def _transaction(self, what: str, conn: sqlite3.Connection | None = None):
+        """One write transaction (`transaction`): all of `what` is stored or none of it. A write the file refuses
+        is a StoreWriteError saying what was not stored, why and what to do."""
+        conn = conn or self._writable()
+        try:
+            with transaction(conn):
+                yield conn
+        except (sqlite3.OperationalError, OverflowError) as err:
+            raise StoreWriteError(f"results store {self.path}: {what} was not stored: {_write_failure(err)}; "
+                                  "everything stored before it is intact") from err
+
     def start_run(
         self,
         *,
@@ -353,31 +446,44 @@ class ResultsStore:
         config_hash: str | None = None,
         device: str | None = None,
         replaces: Iterable[int] = (),
+        claim: bool = False,
     ) -> int:
         """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS.
 
-        `replaces`: ids of runs (an interrupted or failed attempt of the same cell) deleted, with their episodes,
-        in the same transaction."""
-        conn = self._writable()
+        `replaces`: ids of runs (a failed attempt of the same cell, or the finished runs that `--force` redoes)
+        deleted, with their episodes, in the same transaction. With `claim`, the insertion claims the cell variant
+        (cell and `config_hash`) for this process in that same transaction: a run of it that is done (and not
+        replaced) or being written by a live process (`writer_is_alive`) raises CellTaken, and the stale ones
+        (failed, interrupted, left running by a dead process) are replaced too. Two benches on one store thus
+        split its cells between them, never running one twice."""
         missing = [key for key in CELL_KEYS if not cell.get(key)]
         if missing:
             raise ValueError(f"a run needs its cell keys {', '.join(CELL_KEYS)}; missing: {', '.join(missing)}")
         seeds = [int(s) for s in seeds]
-        replaced = [(int(i),) for i in replaces]
-        with transaction(conn):
-            conn.executemany("DELETE FROM episodes WHERE run_id = ?", replaced)
-            conn.executemany("DELETE FROM runs WHERE id = ?", replaced)
+        config_hash = config_hash or hash_config(config)
+        replaced = {int(i) for i in replaces}
+        label = "/".join(cell[key] for key in CELL_KEYS)
+        with self._transaction(f"the start of a run of {label}") as conn:
+            if claim:
+                for run in self.runs(**{key: cell[key] for key in CELL_KEYS}):
+                    if run.identity_hash != config_hash or run.id in replaced:
+                        continue
+                    if run.status == "done" or (run.status == "running" and writer_is_alive(run)):
+                        raise CellTaken(label, run)
+                    replaced.add(run.id)
+            self._delete(conn, replaced)
             cur = conn.execute(
                 "INSERT INTO runs (env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds,"
                 " versions_json, git_rev, device, host, pid, status, started_at)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?)",
                 (
                     cell["env"], cell["model"], cell["backend"], cell["profile"],
-                    config_hash or hash_config(config), canonical_json(config), json.dumps(seeds), len(seeds),
+                    config_hash, canonical_json(config), json.dumps(seeds), len(seeds),
                     json.dumps(package_versions()), git_revision(), device, socket.gethostname(), os.getpid(),
                     time.time(),
                 ),
             )
+            _seal(conn, "runs", "id = ?", (cur.lastrowid,))
         return int(cur.lastrowid)
 
     def add_episode(
@@ -389,7 +495,6 @@ class ResultsStore:
         wall_s: float | None = None,
     ) -> None:
         """Commit one episode of all seeds (a row per seed) in one transaction."""
-        conn = self._writable()
         returns = np.asarray(event.returns, dtype=float).reshape(-1)
         if returns.shape[0] != len(seeds):
             raise ValueError(f"episode {event.episode}: {returns.shape[0]} returns for {len(seeds)} seeds")
@@ -406,16 +511,19 @@ class ResultsStore:
             )
             for i, seed in enumerate(seeds)
         ]
-        with transaction(conn):
+        with self._transaction(f"episode {event.episode} of run {run_id}") as conn:
             conn.executemany(
                 "INSERT INTO episodes (run_id, seed, episode, return, wall_s, timing_json, diagnostics_json)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?)",
                 rows,
             )
+            _seal(conn, "episodes", "run_id = ? AND episode = ?", (run_id, int(event.episode)))
 
-    def finish_run(self, run_id: int, *, error: str | None = None) -> None:
-        """Set a run's status to 'done' (no error) or 'failed' (with the error text), with its summed timings."""
+    def finish_run(self, run_id: int, *, error: str | None = None, interrupted: bool = False) -> None:
+        """Set a run's status to 'done' (no error), 'failed' (with the error text) or, with `interrupted` (Ctrl-C,
+        a stop signal), 'interrupted', with its summed timings."""
         conn = self._writable()
+        status = "interrupted" if interrupted else "failed" if error is not None else "done"
         totals = {"planning": 0.0, "training": 0.0, "simulation": 0.0}
         wall = 0.0
         for row in conn.execute(
@@ -426,23 +534,28 @@ class ResultsStore:
             for name in totals:
                 totals[name] += float(timing.get(name, 0.0))
             wall += float(row["wall_s"] or 0.0)
-        with transaction(conn):
+        with self._transaction(f"the end ({status}) of run {run_id}") as conn:
             conn.execute(
                 "UPDATE runs SET status = ?, error = ?, finished_at = ?, time_planning = ?, time_training = ?,"
                 " time_simulation = ?, time_wall = ? WHERE id = ?",
                 (
-                    "failed" if error is not None else "done", error, time.time(),
+                    status, error, time.time(),
                     totals["planning"], totals["training"], totals["simulation"], wall, run_id,
                 ),
             )
+            _seal(conn, "runs", "id = ?", (run_id,))
 
     def delete_runs(self, run_ids: Iterable[int]) -> None:
         """Delete runs and their episodes (an interrupted or failed run before it is redone) in one transaction."""
-        conn = self._writable()
-        ids = [(int(i),) for i in run_ids]
-        with transaction(conn):
-            conn.executemany("DELETE FROM episodes WHERE run_id = ?", ids)
-            conn.executemany("DELETE FROM runs WHERE id = ?", ids)
+        ids = {int(i) for i in run_ids}
+        with self._transaction(f"the deletion of runs {sorted(ids)}") as conn:
+            self._delete(conn, ids)
+
+    @staticmethod
+    def _delete(conn: sqlite3.Connection, run_ids: Iterable[int]) -> None:
+        ids = [(i,) for i in sorted(run_ids)]
+        conn.executemany("DELETE FROM episodes WHERE run_id = ?", ids)
+        conn.executemany("DELETE FROM runs WHERE id = ?", ids)
 
     # -- reading ------------------------------------------------------------------------------------------------
 
@@ -456,31 +569,48 @@ class ResultsStore:
         profile: str | None = None,
         config_hash: str | None = None,
     ) -> list[RunRecord]:
-        """Runs matching every given filter, oldest first."""
+        """Runs matching every given filter, oldest first. Every row is read and checked, and filtered after: a
+        damaged row must be an error, not a run that silently fails a filter."""
         if status is not None and status not in STATUSES:
             raise ValueError(f"unknown run status {status!r}; valid: {', '.join(STATUSES)}")
-        filters = {"status": status, "env": env, "model": model, "backend": backend, "profile": profile, "config_hash": config_hash}
-        clauses = [f"{key} = ?" for key, value in filters.items() if value is not None]
-        values = [value for value in filters.values() if value is not None]
-        where = f" WHERE {' AND '.join(clauses)}" if clauses else ""
-        rows = self._conn.execute(f"SELECT * FROM runs{where} ORDER BY id", values).fetchall()
-        return [_decode_run(row, self.path) for row in rows]
+        filters = {"status": status, "env": env, "model": model, "backend": backend, "profile": profile,
+                   "config_hash": config_hash}
+        wanted = {key: value for key, value in filters.items() if value is not None}
+        runs = [_decode_run(self._verified(row, "runs", f"run {row['id']}"), self.path)
+                for row in self._query("SELECT * FROM runs ORDER BY id")]
+        return [run for run in runs if all(getattr(run, key) == value for key, value in wanted.items())]
+
+    def _query(self, sql: str, params: Sequence[Any] = ()) -> list[sqlite3.Row]:
+        """The rows of a query; StoreError naming the file when SQLite cannot read it (text that is not UTF-8, a
+        damaged page that the integrity check did not reach). Inside a write the error is the write's
+        (`_transaction` says what was not stored)."""
+        try:
+            return self._conn.execute(sql, params).fetchall()
+        except DAMAGE as err:
+            if self._conn.in_transaction and isinstance(err, sqlite3.OperationalError):
+                raise
+            raise StoreError(f"results store {self.path} cannot be read: {err} (a damaged file: restore it from "
+                             "a copy, a committed store with git checkout)") from None
+
+    def _verified(self, row: sqlite3.Row, table: str, what: str) -> sqlite3.Row:
+        """`row` once its checksum matches (stores of version 2 on); StoreError naming the file and the row if not."""
+        if self.version >= 2 and row["checksum"] != row_checksum(row[column] for column in COLUMNS[table]):
+            raise StoreError(f"results store {self.path} is damaged: {what} does not match its checksum; restore "
+                             "the file from a copy (a committed store: git checkout)")
+        return row
 
     def episode_count(self, run_id: int) -> int:
         """Number of episode rows (seed × episode) of a run."""
-        return int(self._conn.execute("SELECT COUNT(*) FROM episodes WHERE run_id = ?", (run_id,)).fetchone()[0])
+        return int(self._query("SELECT COUNT(*) FROM episodes WHERE run_id = ?", (run_id,))[0][0])
 
     def episodes(self, run_id: int) -> RunEpisodes:
         """A run's episodes as (seed × episode) arrays; see RunEpisodes."""
-        run = self._conn.execute("SELECT seeds_json FROM runs WHERE id = ?", (run_id,)).fetchone()
-        if run is None:
+        run = self._query("SELECT * FROM runs WHERE id = ?", (run_id,))
+        if not run:
             raise ValueError(f"no run with id {run_id} in {self.path}")
-        seeds = _json_column(run, "seeds_json", self.path, f"run {run_id}")
-        rows = self._conn.execute(
-            "SELECT seed, episode, return, wall_s, timing_json, diagnostics_json FROM episodes WHERE run_id = ?"
-            " ORDER BY episode, seed",
-            (run_id,),
-        ).fetchall()
+        seeds = _decode_run(self._verified(run[0], "runs", f"run {run_id}"), self.path).seeds
+        rows = [self._verified(row, "episodes", f"run {run_id}, seed {row['seed']}, episode {row['episode']}")
+                for row in self._query("SELECT * FROM episodes WHERE run_id = ? ORDER BY episode, seed", (run_id,))]
         n_episodes = 1 + max((row["episode"] for row in rows), default=-1)
         seed_index = {seed: i for i, seed in enumerate(seeds)}
         returns = np.full((len(seeds), n_episodes), np.nan)
@@ -488,6 +618,9 @@ class ResultsStore:
         timing: dict[str, np.ndarray] = {}
         diagnostics: dict[str, np.ndarray] = {}
         for row in rows:
+            if row["seed"] not in seed_index or not 0 <= row["episode"] < n_episodes:
+                raise StoreError(f"results store {self.path} is damaged: run {run_id} has a row of seed {row['seed']}, "
+                                 f"episode {row['episode']}, which it did not run; restore the file from a copy")
             i, e = seed_index[row["seed"]], row["episode"]
             returns[i, e] = row["return"]
             if row["wall_s"] is not None:
@@ -514,6 +647,14 @@ def _json_column(row: sqlite3.Row, column: str, path: Path, what: str) -> Any:
                          "restore the file from a copy") from None
 
 
+def _seal(conn: sqlite3.Connection, table: str, where: str = "1", params: Sequence[Any] = ()) -> None:
+    """Set the checksum of the rows of `table` matching `where`, from their values as stored (so that a value
+    SQLite converted, an integer in a REAL column, is checksummed as it will be read)."""
+    rows = conn.execute(f"SELECT rowid, {', '.join(COLUMNS[table])} FROM {table} WHERE {where}", params).fetchall()
+    conn.executemany(f"UPDATE {table} SET checksum = ? WHERE rowid = ?",
+                     [(row_checksum(tuple(row)[1:]), row[0]) for row in rows])
+
+
 def _decode_run(row: sqlite3.Row, path: Path) -> RunRecord:
     what = f"run {row['id']}"
     return RunRecord(
@@ -526,6 +667,33 @@ def _decode_run(row: sqlite3.Row, path: Path) -> RunRecord:
         finished_at=row["finished_at"], time_planning=row["time_planning"], time_training=row["time_training"],
         time_simulation=row["time_simulation"], time_wall=row["time_wall"],
     )
+
+
+def writer_is_alive(run: RunRecord) -> bool:
+    """Whether a 'running' run's writer is a live mbrl-mujoco process on this host other than us (a run left
+    'running' by a killed process is stale; one of another host cannot be checked and counts as stale)."""
+    if run.host != socket.gethostname() or run.pid is None or run.pid == os.getpid():
+        return False
+    try:
+        os.kill(run.pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return _is_our_command(run.pid)
+
+
+def _is_our_command(pid: int) -> bool:
+    """Whether `pid` runs mbrl-mujoco: the console script (`.../mbrl-mujoco ...`, its own argv[0] or the script
+    its interpreter runs) or `python -m mbrl_mujoco ...`. A pid reused by an unrelated program, even one whose
+    arguments mention the project, does not block a resume."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            args = f.read().split(b"\0")
+    except OSError:
+        return True  # no /proc: assume the worst
+    return (any(os.path.basename(arg) == b"mbrl-mujoco" for arg in args[:2])
+            or any(a == b"-m" and b == b"mbrl_mujoco" for a, b in zip(args, args[1:])))
 
 
 def is_sqlite_file(path: Path) -> bool:
@@ -560,7 +728,9 @@ class StoreWriter(BaseObserver):
     transaction, `on_run_end` sets done, or failed with the error text. An episode's wall-clock is the event's
     `timing["wall"]` when the loop (or a worker) measured it, else the time since the previous event here.
     `cell` overrides the cell keys read from the configuration; `config_hash` overrides `hash_config(config)`;
-    `replaces` are run ids deleted when this run starts (see `ResultsStore.start_run`).
+    `replaces` are run ids deleted when this run starts and `claim` claims the cell (see `ResultsStore.start_run`).
+    A run ended by Ctrl-C is marked interrupted; a store that cannot record a failure (a full disk) leaves the
+    run 'running', which the next bench replaces.
     """
 
     def __init__(
@@ -573,9 +743,11 @@ class StoreWriter(BaseObserver):
         config_hash: str | None = None,
         device: str | None = None,
         replaces: Iterable[int] = (),
+        claim: bool = False,
     ):
         self.store = store
         self.replaces = list(replaces)
+        self.claim = claim
         self.config = config
         self.seeds = [int(s) for s in seeds]
         self.cell = cell or cell_of(config)
@@ -589,7 +761,7 @@ class StoreWriter(BaseObserver):
         # since they are what the grid hashed to decide what is done.
         self.run_id = self.store.start_run(
             cell=self.cell, config=self.config, seeds=self.seeds, config_hash=self.config_hash, device=self.device,
-            replaces=self.replaces,
+            replaces=self.replaces, claim=self.claim,
         )
         self._last = time.perf_counter()
 
@@ -601,10 +773,17 @@ class StoreWriter(BaseObserver):
         self._last = now
         self.store.add_episode(self.run_id, self.seeds, event, wall_s=wall)
 
-    def on_run_end(self, error: BaseException | str | None) -> None:
+    def on_run_end(self, error: BaseException | str | None, *, interrupted: bool = False) -> None:
         if self.run_id is None:
             return
-        self.store.finish_run(self.run_id, error=error_text(error))
+        interrupted = interrupted or isinstance(error, KeyboardInterrupt)
+        try:
+            self.store.finish_run(self.run_id, interrupted=interrupted,
+                                  error="interrupted (Ctrl-C)" if interrupted else error_text(error))
+        except StoreWriteError:
+            if error is None and not interrupted:
+                raise  # a run that ended well must say so; a failure it could not record stays 'running'
+        self.run_id = None
 
 
 def error_text(error: BaseException | str | None) -> str | None:

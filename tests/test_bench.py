@@ -20,7 +20,7 @@ from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.commands.bench import parse_names
 from mbrl_mujoco.events import EpisodeEvent
 from mbrl_mujoco.models import MODEL_NAMES
-from mbrl_mujoco.results import ResultsStore, StoreError
+from mbrl_mujoco.results import CellTaken, ResultsStore, StoreError
 from mbrl_mujoco.tasks import TASK_NAMES
 
 TESTS = Path(__file__).resolve().parent
@@ -35,7 +35,8 @@ def fake_return(env: str, model: str, seed: int, episode: int) -> float:
 
 
 def fake_runner(config, observers) -> None:
-    """Reports `config.episodes` episodes of made-up returns; FAKE_FAIL='env/model' fails."""
+    """Reports `config.episodes` episodes of made-up returns; FAKE_FAIL='env/model' fails; each episode takes
+    FAKE_SLEEP seconds (default 0)."""
     from mbrl_mujoco.config import config_to_dict
 
     seeds = list(config.seeds)
@@ -44,6 +45,7 @@ def fake_runner(config, observers) -> None:
     for episode in range(config.episodes):
         if os.environ.get("FAKE_FAIL") == f"{config.env}/{config.model.name}" and episode == 1:
             raise FloatingPointError("model diverged: NaN in the training loss")
+        time.sleep(float(os.environ.get("FAKE_SLEEP", 0)))
         returns = np.array([fake_return(config.env, config.model.name, s, episode) for s in seeds])
         event = EpisodeEvent(
             episode=episode, returns=returns,
@@ -372,7 +374,7 @@ def test_progress_counts_cells_and_estimates_from_the_episodes_left(monkeypatch)
     monkeypatch.setattr(bench.time, "perf_counter", lambda: now[0])
     a, b = (SimpleNamespace(label=label, episodes=10) for label in ("pendulum/gp", "reacher/gp"))
     stream = io.StringIO()
-    progress = bench.GridProgress(SimpleNamespace(to_run=[a, b], done=[object()]), stream=stream)
+    progress = bench.GridProgress(SimpleNamespace(to_run=[a, b], done=[object()], taken=[]), stream=stream)
     progress.cell_started(a)
     progress.cell_started(b)
     for _ in range(5):
@@ -448,7 +450,17 @@ def test_bad_override_fails_before_any_work(tmp_path, capsys):
     assert not db.exists()
 
 
-def test_a_live_writer_blocks_a_second_bench(tmp_path):
+def _set_pid(store: ResultsStore, run_id: int, pid: int) -> None:
+    """Make a run look written by process `pid` (its checksum resealed, as its writer would have it)."""
+    from mbrl_mujoco.results import _seal
+
+    store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (pid, run_id))
+    _seal(store._conn, "runs")
+
+
+def test_a_live_writers_cell_is_taken_not_run_again(tmp_path):
+    """A cell whose run a live mbrl-mujoco process is writing is another bench's: skipped, not an error; a pid
+    reused by another program, or our own, is a leftover to replace."""
     db = tmp_path / "r.db"
     cell = _cells(["pendulum"], ["det_nn"])[0]
     sleep = "import time; time.sleep(30)"
@@ -456,10 +468,10 @@ def test_a_live_writer_blocks_a_second_bench(tmp_path):
     try:
         with ResultsStore(db) as store:
             run_id = store.start_run(cell=cell.key, config=cell.config_dict, seeds=cell.seeds, config_hash=cell.config_hash)
-            store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (other.pid, run_id))
+            _set_pid(store, run_id, other.pid)
             # the other pid is a python process that mentions the project but does not run it: a reused pid
             assert grid.schedule(store, [cell]).to_run == [cell]
-            store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (os.getpid(), run_id))
+            _set_pid(store, run_id, os.getpid())
             assert grid.schedule(store, [cell]).to_run == [cell]  # our own pid: a leftover, not a live writer
         script = tmp_path / "bin" / "mbrl-mujoco"  # what the console script's command line looks like
         script.parent.mkdir()
@@ -469,9 +481,13 @@ def test_a_live_writer_blocks_a_second_bench(tmp_path):
             live = subprocess.Popen(argv)
             try:
                 with ResultsStore(db) as store:
-                    store._conn.execute("UPDATE runs SET pid = ? WHERE id = ?", (live.pid, run_id))
-                    with pytest.raises(StoreError, match=f"being written by another process \\(pid {live.pid}"):
-                        grid.schedule(store, [cell])
+                    _set_pid(store, run_id, live.pid)
+                    plan = grid.schedule(store, [cell])
+                    assert plan.taken == [cell] and plan.to_run == []
+                    with pytest.raises(CellTaken, match=f"pendulum/det_nn/mujoco/quick: pid {live.pid} on .* is "
+                                                        f"running it \\(run {run_id}\\)"):
+                        store.start_run(cell=cell.key, config=cell.config_dict, seeds=cell.seeds,
+                                        config_hash=cell.config_hash, claim=True)
             finally:
                 live.kill()
                 live.wait()
@@ -550,7 +566,7 @@ def test_an_old_attempt_is_replaced_only_when_its_cell_starts_again(tmp_path):
         assert plan.to_run == cells and plan.replaces == [[old], []]
 
         class Stops:  # the grid is interrupted before the failed cell starts
-            def run(self, cells, runner, report):
+            def run(self, cells, runner, report, claim):
                 raise KeyboardInterrupt
 
         with pytest.raises(KeyboardInterrupt):

@@ -87,6 +87,14 @@ def run(argv, capsys):
                                 "two transitions), or none for the task's horizon; got 1"),
             ("model.hidden=", "model.hidden of det_nn must list at least one layer width, e.g. 64,64; got none"),
         ]],
+        # tensors larger than any machine's memory, refused naming the setting that sizes them
+        (["--env", "pendulum", "--model", "det_nn", "--set", "planner.n_sequences=1000000000"],
+         "GiB, more than this machine's"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "planner.n_sequences=1000000000"],
+         "from model.hidden × planner.n_sequences: lower it (or run fewer seeds at a time, --seeds)"),
+        (["--env", "pendulum", "--model", "oracle", "--set", "planner.horizon=1000000000"],
+         "from planner.n_sequences × planner.horizon: lower it"),
+        (["--env", "pendulum", "--model", "gp", "--set", "buffer_size=2000000"], "from buffer_size: lower it"),
         (["--env", "pendulum", "--model", "det_nn", "--device", "tpu"], "--device: invalid choice: 'tpu' (choose from 'auto', 'cpu', 'cuda')"),
     ],
 )
@@ -125,7 +133,7 @@ def test_interrupt_exits_130_and_keeps_the_stored_episodes(capsys, tmp_path, mon
     assert code == 130 and "interrupted; the episodes finished so far are stored" in err
     with ResultsStore(store_path, readonly=True) as store:
         (record,) = store.runs()
-        assert record.status == "failed" and "KeyboardInterrupt" in record.error  # a bench restarts it
+        assert (record.status, record.error) == ("interrupted", "interrupted (Ctrl-C)")  # a bench restarts it
         assert store.episodes(record.id).returns.shape == (2, 2)
 
 

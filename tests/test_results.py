@@ -19,6 +19,7 @@ from mbrl_mujoco.results import (
     hash_config,
     pooled_mean_se,
     seed_statistics,
+    _seal,
 )
 
 SEEDS = [3, 7]
@@ -210,8 +211,9 @@ def test_a_tampered_schema_is_a_clear_error_naming_the_file(tmp_path):
 
 def test_malformed_json_names_the_file_and_the_run(tmp_path):
     path = _filled_store(tmp_path / "r.db")
-    with sqlite3.connect(path) as conn:
+    with sqlite3.connect(path) as conn:  # damage that its checksum does not catch (resealed), as in a version 1 store
         conn.execute("UPDATE episodes SET diagnostics_json = '{broken'")
+        _seal(conn, "episodes")
     with ResultsStore(path, readonly=True) as store:
         (run,) = store.runs()
         with pytest.raises(StoreError, match=rf"{path} is damaged: run {run.id}, seed 0, episode 0 has a malformed "
@@ -219,6 +221,7 @@ def test_malformed_json_names_the_file_and_the_run(tmp_path):
             store.episodes(run.id)
     with sqlite3.connect(path) as conn:
         conn.execute("UPDATE runs SET config_json = 'nope'")
+        _seal(conn, "runs")
     with ResultsStore(path, readonly=True) as store, pytest.raises(StoreError, match="malformed config_json"):
         store.runs()
 

@@ -145,16 +145,17 @@ def main(args: argparse.Namespace) -> int:
         try:
             outcomes = grid.run_grid(store, cells, executor, runner=runner, force=args.force,
                                      progress_factory=GridProgress)
-        except StoreError as err:
+        except StoreError as err:  # a write the store refused: the grid stops, what was stored is intact
             print(f"mbrl-mujoco bench: error: {err}", file=sys.stderr)
-            return 2
+            return 1
         except KeyboardInterrupt:
-            print("\ninterrupted: finished episodes are stored; run the same command again to resume", file=sys.stderr)
+            print("\ninterrupted: finished episodes are stored and the cells that were running are marked "
+                  "interrupted; run the same command again to resume", file=sys.stderr)
             return 130
         finally:
             executor.close()
     print_summary(outcomes, store.path)
-    return 1 if any(outcome.status != "done" and outcome.status != "skipped" for outcome in outcomes) else 0
+    return 1 if any(outcome.status in ("failed", "interrupted") for outcome in outcomes) else 0
 
 
 class GridProgress:
@@ -177,9 +178,10 @@ class GridProgress:
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.bar = tqdm(total=self.total_episodes, unit="episode", file=stream, disable=not self.tty,
                         dynamic_ncols=True, smoothing=0.05)
-        skipped = len(plan.done)
+        skipped, taken = len(plan.done), len(plan.taken)
         self._line(f"grid: {len(plan.to_run)} cells to run ({self.total_episodes} episodes)"
-                   + (f", {skipped} finished earlier and skipped" if skipped else ""))
+                   + (f", {skipped} finished earlier and skipped" if skipped else "")
+                   + (f", {taken} being run by another bench" if taken else ""))
 
     def _status(self) -> str:
         return (f"{self.done} done, {self.running} running, {self.left} left"
@@ -202,6 +204,12 @@ class GridProgress:
         self.running += 1
         self._line(f"[{self._status()}] started {cell.label}")
         self.bar.set_postfix_str(self._status())
+
+    def cell_taken(self, cell) -> None:
+        self.left -= 1
+        self.total_episodes -= cell.episodes
+        self.bar.total = self.total_episodes
+        self._line(f"[{self._status()}] skipped {cell.label}: another bench took it")
 
     def episode_done(self, cell) -> None:
         self.episodes_done += 1
@@ -237,14 +245,16 @@ def _duration(seconds: float) -> str:
 
 def print_summary(outcomes, path) -> None:
     """One line per cell that ran or failed, then the counts."""
-    counts = {status: sum(o.status == status for o in outcomes) for status in ("done", "skipped", "failed", "interrupted")}
+    counts = {status: sum(o.status == status for o in outcomes)
+              for status in ("done", "skipped", "taken", "failed", "interrupted")}
     width = max((len(o.cell.label) for o in outcomes), default=10)
     for outcome in outcomes:
-        if outcome.status == "skipped":
+        if outcome.status in ("skipped", "taken"):
             continue
         line = f"  {outcome.cell.label:<{width}}  {outcome.status:<7}  {outcome.episodes:>4} episodes  {_duration(outcome.seconds):>7}"
         if outcome.error:
             line += "  " + outcome.error.strip().splitlines()[-1]
         print(line)
     print(f"bench: {counts['done']} cells run, {counts['skipped']} finished earlier, {counts['failed']} failed"
+          + (f", {counts['taken']} run by another bench" if counts["taken"] else "")
           + (f", {counts['interrupted']} interrupted" if counts["interrupted"] else "") + f"; results in {path}")

@@ -80,8 +80,8 @@ def no_finished_runs(store, profile: str | None, backend: str | None) -> str:
         groups = sorted({(r.profile, r.backend) for r in done})
         message += "; finished runs exist for " + ", ".join(f"profile {p}, backend {b}" for p, b in groups)
     elif runs:
-        counts = {s: sum(r.status == s for r in runs) for s in ("running", "failed")}
-        message += f" ({counts['running']} running or interrupted, {counts['failed']} failed)"
+        counts = {s: sum(r.status == s for r in runs) for s in ("running", "interrupted", "failed")}
+        message += " (" + ", ".join(f"{n} {s}" for s, n in counts.items() if n) + ")"
     else:
         message += "; run `mbrl-mujoco bench` first"
     return message
