@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
-from mbrl_mujoco.results import ResultsStore, RunRecord, StoreError, StoreWriter, error_text
+from mbrl_mujoco.results import CellTaken, ResultsStore, StoreError, StoreWriter, error_text, writer_is_alive
 
 CellRunner = Callable[[Any, list], None]
 """`runner(config, observers)`: runs one cell, reporting to the observers (the loop's `run_cell`)."""
@@ -63,68 +63,42 @@ class Cell:
 
 @dataclass(frozen=True)
 class Schedule:
-    """What a store says about a grid: cells to run, cells already done, and the stale runs of each.
+    """What a store says about a grid: cells to run, cells already done, cells another bench is running, and the
+    stale runs of each.
 
     `replaces[i]` are the run ids that cell `to_run[i]` replaces; they are deleted in the same transaction that
-    creates its new run, so a grid that stops before a cell starts leaves that cell's old runs as they were.
-    `leftovers` are unfinished runs of cells that are done anyway (superseded attempts), deleted at once.
+    claims the cell (`ResultsStore.start_run`), so a grid that stops before a cell starts leaves that cell's old
+    runs as they were. `leftovers` are unfinished runs of cells that are done anyway (superseded attempts),
+    deleted at once.
     """
 
     to_run: list[Cell]
     done: list[Cell]
     replaces: list[list[int]]
     leftovers: list[int]
+    taken: list[Cell] = field(default_factory=list)
 
 
 def schedule(store: ResultsStore, cells: Sequence[Cell], *, force: bool = False) -> Schedule:
-    """Split `cells` into done (a finished run of the same config hash exists) and to run, with stale runs to drop.
+    """Split `cells` into done (a finished run of the same config hash exists), taken (a live process is writing
+    one: another bench on this store) and to run, with stale runs to drop.
 
-    A stale run is one of the same cell and hash that is `running` (left by a killed process), `failed`, or, with
-    `force`, `done`. Raises StoreError when a run of these cells is still being written by a live process here.
+    A stale run is one of the same cell and hash that is `running` (left by a killed process), `failed`,
+    `interrupted`, or, with `force`, `done`. Each cell to run is claimed again as it starts, so that a cell another
+    bench took in the meantime is skipped then.
     """
-    to_run, done, replaces, leftovers = [], [], [], []
+    to_run, done, replaces, leftovers, taken = [], [], [], [], []
     for cell in cells:
         runs = [run for run in store.runs(**cell.key) if run.identity_hash == cell.config_hash]
-        for run in runs:
-            if run.status == "running" and _is_alive_elsewhere(run):
-                raise StoreError(
-                    f"cell {cell.label} is being written by another process (pid {run.pid} on {run.host}) "
-                    f"in {store.path}; wait for it or stop it first"
-                )
-        finished = [run for run in runs if run.status == "done"]
-        if finished and not force:
+        if any(run.status == "running" and writer_is_alive(run) for run in runs):
+            taken.append(cell)
+        elif any(run.status == "done" for run in runs) and not force:
             done.append(cell)
             leftovers.extend(run.id for run in runs if run.status != "done")
         else:
             to_run.append(cell)
             replaces.append([run.id for run in runs])
-    return Schedule(to_run=to_run, done=done, replaces=replaces, leftovers=leftovers)
-
-
-def _is_alive_elsewhere(run: RunRecord) -> bool:
-    """Whether a 'running' run's writer is a live process on this host other than us."""
-    if run.host != socket.gethostname() or run.pid is None or run.pid == os.getpid():
-        return False
-    try:
-        os.kill(run.pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return _is_our_command(run.pid)
-
-
-def _is_our_command(pid: int) -> bool:
-    """Whether `pid` runs mbrl-mujoco: the console script (`.../mbrl-mujoco ...`, its own argv[0] or the script
-    its interpreter runs) or `python -m mbrl_mujoco ...`. A pid reused by an unrelated program, even one whose
-    arguments mention the project, does not block a resume."""
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as f:
-            args = f.read().split(b"\0")
-    except OSError:
-        return True  # no /proc: assume the worst
-    return (any(os.path.basename(arg) == b"mbrl-mujoco" for arg in args[:2])
-            or any(a == b"-m" and b == b"mbrl_mujoco" for a, b in zip(args, args[1:])))
+    return Schedule(to_run=to_run, done=done, replaces=replaces, leftovers=leftovers, taken=taken)
 
 
 # -- messages from workers to the driver ---------------------------------------------------------------------------
@@ -179,12 +153,13 @@ class _Forwarder(BaseObserver):
 
 
 def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message], None]) -> None:
-    """Run one cell in this process, forwarding its events; a failure is reported (and recorded), never raised."""
+    """Run one cell in this process, forwarding its events; a failure is reported (and recorded), never raised,
+    but for Ctrl-C and a store that refuses a write (the driver's own failure, when the cell runs inline)."""
     forwarder = _Forwarder(index, put)
     forwarder.on_run_start()
     try:
         runner(cell.config, [forwarder])
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, StoreError):
         raise
     except BaseException as err:  # noqa: BLE001  every failure of a cell is the cell's result
         forwarder.on_run_end(err)
@@ -214,10 +189,12 @@ def set_threads(threads: int) -> None:
 
 
 class Executor(abc.ABC):
-    """Runs cells somewhere and hands every worker message to `report`, in the driver process."""
+    """Runs cells somewhere and hands every worker message to `report`, in the driver process. Each cell is
+    `claim`ed just before it is handed to a worker, and skipped when the claim fails (another bench took it)."""
 
     @abc.abstractmethod
-    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None: ...
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None],
+            claim: Callable[[int], bool]) -> None: ...
 
     def close(self) -> None:
         """Release what the executor holds beyond one `run` (a Ray head it started); a no-op by default."""
@@ -246,10 +223,12 @@ class InlineExecutor(Executor):
     def __init__(self, threads: int):
         self.threads = threads
 
-    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None],
+            claim: Callable[[int], bool]) -> None:
         set_threads(self.threads)
         for index, cell in enumerate(cells):
-            run_one(index, cell, runner, report)
+            if claim(index):
+                run_one(index, cell, runner, report)
 
 
 class LocalExecutor(Executor):
@@ -267,7 +246,8 @@ class LocalExecutor(Executor):
         self.workers = workers
         self.threads = threads
 
-    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None],
+            claim: Callable[[int], bool]) -> None:
         ctx = mp.get_context("spawn")  # torch and mujoco are not fork-safe once threads exist
         messages = ctx.Queue()
         pending = deque(enumerate(cells))
@@ -294,9 +274,11 @@ class LocalExecutor(Executor):
                 spawn()
             while pending or any(worker.cell is not None for worker in pool):
                 for worker in pool:
-                    if worker.cell is None and pending and worker.process.is_alive():
-                        worker.cell, cell = pending.popleft()
-                        worker.inbox.put((worker.cell, cell))
+                    while worker.cell is None and pending and worker.process.is_alive():
+                        index, cell = pending.popleft()
+                        if claim(index):
+                            worker.cell = index
+                            worker.inbox.put((index, cell))
                 try:
                     handle(messages.get(timeout=0.2))
                 except queue_module.Empty:
@@ -375,23 +357,35 @@ class RayExecutor(Executor):
     """
 
     def __init__(self, address: str | None, threads: int = 1, num_cpus: int | None = None):
-        """Connects to (or starts) Ray at once, so that a wrong address fails before any work; `close` leaves it."""
+        """Connects to (or starts) Ray at once, so that a wrong address fails before any work; `close` leaves it.
+
+        A local head whose processes (or this driver) listen on any address but loopback is shut down again, with a
+        RuntimeError naming what listened where: a Ray port runs code for whoever reaches it (with the cluster's
+        token, where Ray asks for one)."""
         self.threads = threads
         self.ray = ray = import_ray()
         self.started_here = False
         if not ray.is_initialized():
             if address and address != "auto":
                 _check_reachable(address)
+            before = set() if address else _listening_sockets()
             try:
                 if address:
-                    ray.init(address=address, log_to_driver=False)
+                    _init_keeping_loopback(ray, address=address, log_to_driver=False)
                 else:
-                    ray.init(num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
-                             log_to_driver=False)
+                    _init_keeping_loopback(ray, num_cpus=num_cpus, include_dashboard=False,
+                                           _node_ip_address="127.0.0.1", log_to_driver=False)
             except Exception as err:  # noqa: BLE001  Ray raises several kinds; all mean "no cluster"
                 where = f"the Ray cluster at {address}" if address else "a local Ray head"
                 raise RuntimeError(f"cannot start or reach {where}: {type(err).__name__}: {err}") from err
             self.started_here = True
+            exposed = [] if address else _beyond_loopback(_listening_sockets() - before)
+            if exposed:
+                self.close()
+                raise RuntimeError(
+                    f"the local Ray head listened beyond this machine ({'; '.join(exposed)}), where a Ray port runs "
+                    "code for whoever reaches it, so it was shut down; use --executor local, or a Ray cluster on a "
+                    "private network joined with --ray-address")
 
     def close(self) -> None:
         """Shut down the Ray head this executor started (one it joined, or found running, stays up)."""
@@ -399,19 +393,29 @@ class RayExecutor(Executor):
             self.ray.shutdown()
             self.started_here = False
 
-    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None]) -> None:
+    def run(self, cells: Sequence[Cell], runner: CellRunner, report: Callable[[Message], None],
+            claim: Callable[[int], bool]) -> None:
+        """Cells are submitted as the cluster has room for them (its CPUs / `threads` at a time), each claimed
+        just before, so that a bench beside this one can take the cells not yet submitted."""
         ray = self.ray
         from ray.util.queue import Empty, Queue
 
         messages = Queue(actor_options={"num_cpus": 0})
         task = ray.remote(_ray_worker)
+        room = max(1, int(ray.cluster_resources().get("CPU", 1)) // self.threads)
+        pending = deque(enumerate(cells))
         refs = {}
-        for index, cell in enumerate(cells):
-            gpus = 1 if cell.device.startswith("cuda") else 0
-            ref = task.options(num_cpus=self.threads, num_gpus=gpus, max_retries=0).remote(
-                index, cell, runner, messages, self.threads
-            )
-            refs[ref] = index
+
+        def submit() -> None:
+            while pending and len(refs) < room:
+                index, cell = pending.popleft()
+                if claim(index):
+                    gpus = 1 if cell.device.startswith("cuda") else 0
+                    ref = task.options(num_cpus=self.threads, num_gpus=gpus, max_retries=0).remote(
+                        index, cell, runner, messages, self.threads
+                    )
+                    refs[ref] = index
+
         ended: set[int] = set()
 
         def handle(message: Message) -> None:
@@ -420,6 +424,7 @@ class RayExecutor(Executor):
             report(message)
 
         try:
+            submit()
             while refs:
                 try:
                     handle(messages.get(timeout=0.2))
@@ -440,10 +445,67 @@ class RayExecutor(Executor):
                         except Exception as err:  # noqa: BLE001  a lost worker or node
                             error = f"Ray task failed: {type(err).__name__}: {err}"
                         handle(Message(index, "end", error=error))
+                submit()
         finally:
             for ref in refs:
                 ray.cancel(ref, force=True)
             ray.kill(messages.actor)
+
+
+def _init_keeping_loopback(ray, **options) -> None:
+    """`ray.init(**options)`, with 127.0.0.1 kept as 127.0.0.1 as this node's address and as the cluster's.
+
+    Ray replaces a loopback address (127.0.0.1, localhost, ::1) by this machine's external one unless multi-node
+    clusters are switched off (ray/_private/services.py: resolve_ip_for_localhost, get_node_ip_address; the switch
+    is ray_constants.ENABLE_RAY_CLUSTER, read from RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER on import). Its servers (the
+    GCS, the raylet, each worker's, the agents) listen on 127.0.0.1 alone only when that is their node's address, on
+    every interface otherwise: a head started with `_node_ip_address="127.0.0.1"` listened everywhere, and a
+    cluster on loopback could not be joined. So the switch is off while Ray starts or joins; the processes it
+    starts are given the node's address. A Ray without the switch is started as it is (the local head's sockets
+    are checked after)."""
+    constants = getattr(getattr(ray, "_private", None), "ray_constants", None)
+    if not hasattr(constants, "ENABLE_RAY_CLUSTER"):
+        ray.init(**options)
+        return
+    saved, constants.ENABLE_RAY_CLUSTER = constants.ENABLE_RAY_CLUSTER, False
+    try:
+        ray.init(**options)
+    finally:
+        constants.ENABLE_RAY_CLUSTER = saved
+
+
+def _listening_sockets() -> set[tuple[str, int, str, int]]:
+    """(process name, pid, address, port) of each socket that this process or a descendant listens on: TCP in
+    LISTEN, UDP bound and not connected. The processes of a local Ray head are all descendants of its driver."""
+    try:
+        import psutil  # Ray ships it (ray/thirdparty_files)
+    except ImportError as err:
+        raise RuntimeError("cannot check what a local Ray head listens on without psutil: pip install psutil") from err
+    me = psutil.Process()
+    found = set()
+    for process in (me, *me.children(recursive=True)):
+        try:
+            name, sockets = process.name(), process.net_connections(kind="inet")
+        except psutil.Error:  # ended meanwhile
+            continue
+        for sock in sockets:
+            if sock.status == psutil.CONN_LISTEN or (sock.type == socket.SOCK_DGRAM and not sock.raddr):
+                found.add((name, process.pid, sock.laddr.ip, sock.laddr.port))
+    return found
+
+
+def _beyond_loopback(sockets: Iterable[tuple[str, int, str, int]]) -> list[str]:
+    """'name (pid N) listens on ADDRESS:PORT' for each of `sockets` on an address other than loopback: 127.0.0.0/8
+    (also as an IPv4-mapped IPv6 address, ::ffff:127.0.0.1, as gRPC's dual-stack sockets bound to it show) or ::1."""
+    import ipaddress
+
+    exposed = []
+    for name, pid, ip, port in sorted(sockets):
+        address = ipaddress.ip_address(ip.split("%")[0])
+        if not (getattr(address, "ipv4_mapped", None) or address).is_loopback:
+            shown = f"[{ip}]" if address.version == 6 else ip
+            exposed.append(f"{name} (pid {pid}) listens on {shown}:{port}")
+    return exposed
 
 
 def _check_reachable(address: str, timeout: float = 5.0) -> None:
@@ -482,14 +544,14 @@ class CellOutcome:
     """How one cell of this grid run ended."""
 
     cell: Cell
-    status: str  # done, failed, skipped (finished earlier), or interrupted
+    status: str  # done, failed, skipped (finished earlier), taken (by another bench), or interrupted
     episodes: int = 0
     seconds: float = 0.0
     error: str | None = None
 
 
 class Driver:
-    """Receives worker messages and writes them to the store (the only writer), tracking progress."""
+    """Claims cells and receives worker messages, writing both to the store (the only writer), tracking progress."""
 
     def __init__(self, store: ResultsStore, cells: Sequence[Cell], progress: Any | None = None,
                  replaces: Sequence[Sequence[int]] | None = None):
@@ -501,27 +563,47 @@ class Driver:
         self.outcomes = {i: CellOutcome(cell, "interrupted") for i, cell in enumerate(self.cells)}
         self._started: dict[int, float] = {}
 
+    def claim(self, index: int) -> bool:
+        """Claim cell `index` for this bench, creating its run (`ResultsStore.start_run`); False when another bench
+        has taken or finished it since the schedule was read."""
+        cell = self.cells[index]
+        writer = StoreWriter(
+            self.store, cell.config_dict, cell.seeds, cell=cell.key, config_hash=cell.config_hash,
+            device=cell.device, replaces=self.replaces[index], claim=True,
+        )
+        try:
+            writer.on_run_start()
+        except CellTaken as err:
+            self.outcomes[index] = CellOutcome(cell, "taken", error=str(err))
+            if self.progress:
+                self.progress.cell_taken(cell)
+            return False
+        self.writers[index] = writer
+        self._started[index] = time.perf_counter()
+        if self.progress:
+            self.progress.cell_started(cell)
+        return True
+
+    def stop(self, *, interrupted: bool, error: str | None = None) -> None:
+        """Close the runs still open when the grid stops early: 'interrupted' (Ctrl-C), or failed with `error` (the
+        store refused a write; a store that refuses this too leaves them 'running', for the next bench to redo)."""
+        for index, writer in self.writers.items():
+            writer.on_run_end(error, interrupted=interrupted)
+            self.outcomes[index].status = "interrupted" if interrupted else "failed"
+            self.outcomes[index].error = error
+        self.writers.clear()
+
     def report(self, message: Message) -> None:
         index, cell = message.index, self.cells[message.index]
         outcome = self.outcomes[index]
         if message.kind == "start":
-            writer = StoreWriter(
-                self.store, cell.config_dict, cell.seeds, cell=cell.key, config_hash=cell.config_hash,
-                device=cell.device, replaces=self.replaces[index],
-            )
-            writer.on_run_start()
-            self.writers[index] = writer
-            self._started[index] = time.perf_counter()
-            if self.progress:
-                self.progress.cell_started(cell)
+            pass  # the cell's run was created when it was claimed
         elif message.kind == "episode":
             self.writers[index].on_episode(message.event)
             outcome.episodes += 1
             if self.progress:
                 self.progress.episode_done(cell)
         elif message.kind == "end":
-            if index not in self.writers:  # died before it could say it started
-                self.report(Message(index, "start"))
             self.writers.pop(index).on_run_end(message.error)
             outcome.status = "failed" if message.error is not None else "done"
             outcome.error = message.error
@@ -548,12 +630,19 @@ def run_grid(
     driver = Driver(store, plan.to_run, progress, plan.replaces)
     try:
         if plan.to_run:
-            executor.run(plan.to_run, runner, driver.report)
+            executor.run(plan.to_run, runner, driver.report, driver.claim)
+    except KeyboardInterrupt:
+        driver.stop(interrupted=True)
+        raise
+    except StoreError as err:
+        driver.stop(interrupted=False, error=str(err))
+        raise
     finally:
         if progress:
             progress.close()
     skipped = [CellOutcome(cell, "skipped") for cell in plan.done]
-    return skipped + [driver.outcomes[i] for i in range(len(plan.to_run))]
+    taken = [CellOutcome(cell, "taken") for cell in plan.taken]
+    return skipped + taken + [driver.outcomes[i] for i in range(len(plan.to_run))]
 
 
 def make_cells(
