@@ -28,7 +28,7 @@ from dataclasses import replace
 import torch
 
 from benchmarks._common import peak_memory_mib, print_table, timing
-from mbrl_mujoco.config import PAPER_HIDDEN, ModelConfig, TrainConfig
+from mbrl_mujoco.config import ModelConfig, TrainConfig, paper_hidden
 from mbrl_mujoco.models import LEARNT_MODELS, model_class
 from mbrl_mujoco.models.concrete_dropout import ConcreteDropoutNN
 from mbrl_mujoco.tasks import TASK_NAMES, get_task
@@ -44,8 +44,7 @@ def task_dims(name: str) -> tuple[int, int]:
 
 
 def model_config(model: str, task: str) -> ModelConfig:
-    layers, width = PAPER_HIDDEN[task].get(model, (0, 0))
-    return ModelConfig(model, hidden=(width,) * layers, members=MEMBERS, mc_samples=MC_SAMPLES)
+    return ModelConfig(model, hidden=paper_hidden(task, model), members=MEMBERS, mc_samples=MC_SAMPLES)
 
 
 def dense_flops_per_row(model, *, training: bool) -> float:

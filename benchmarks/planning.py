@@ -36,9 +36,9 @@ from benchmarks._common import Timing, matmul_gflops, peak_memory_mib, print_tab
 from mbrl_mujoco.config import CHOICES, resolve_config
 from mbrl_mujoco.loop import ReplayBuffer, build_model
 from mbrl_mujoco.models import MODEL_NAMES
+from mbrl_mujoco.planning import planner_class
 from mbrl_mujoco.planning.exploration import Explorer
-from mbrl_mujoco.planning.random_shooting import RandomShooting
-from mbrl_mujoco.seeding import seed_streams
+from mbrl_mujoco.seeding import seed_streams, uniform
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.tasks import get_task
 
@@ -78,7 +78,8 @@ def measure(
     model = build_model(config, task, [s.model for s in streams])
     buffer, obs, physics = random_buffer(task, sim, streams, config.buffer_size, config.device, dtype)
     model.fit(*buffer.training_data())
-    planner = RandomShooting(task, model, config.planner, [s.planner for s in streams])
+    planner = planner_class(config.planner.name)(task, model, config.planner, [s.planner for s in streams])
+    model.observe_state(physics)
     explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
     obs_t = torch.as_tensor(obs, device=config.device, dtype=dtype)
     n, h = config.planner.n_sequences, config.planner.horizon
@@ -88,7 +89,7 @@ def measure(
     def step():
         with torch.no_grad():
             explorer.coin(1)
-            plan = planner(obs_t, physics=physics, uncertainty=False)
+            plan = planner(obs_t, uncertainty=False)
             explorer(obs_t, nobody)
         return plan
 
@@ -96,25 +97,21 @@ def measure(
         with torch.no_grad():
             return explorer(obs_t, everybody)
 
-    actions = planner.sample()
+    actions = uniform([s.planner for s in streams], (n, h, task.act_dim), planner.low, planner.high)
     queries = torch.cat([obs_t[:, None].expand(-1, n, -1), actions[:, :, 0]], dim=-1)
-    predicts = True
-    try:
-        model.predict(queries[:, :1], variance=False)
-    except NotImplementedError:
-        predicts = False
+    predicts = not model.predicts_from_state
 
     def bare():
         with torch.no_grad():
             if not predicts:
-                return model.imagine(obs_t, actions, physics=physics)
+                return model.imagine(obs_t, actions)
             for _ in range(h):
                 model.predict(queries, variance=False)
 
     # One probe call of the model's share, to decide whether a full measurement fits the budget.
     tic = time.perf_counter()
     with torch.no_grad():
-        model.imagine(obs_t, actions, physics=physics) if not predicts else model.predict(queries, variance=False)
+        model.imagine(obs_t, actions) if not predicts else model.predict(queries, variance=False)
     probe = (time.perf_counter() - tic) * (1 if not predicts else h)
     row = {"env": env, "model": model_name, "S": n_seeds}
     if probe * 2 * (repeats + 1) > budget:

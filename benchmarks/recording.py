@@ -170,9 +170,9 @@ def synthetic_events(task, n_steps: int, horizon: int, runners: int, n_seeds: in
             predicted=seeds(future + 0.01 * rng.standard_normal(future.shape)),
             epistemic=seeds(rng.uniform(0, 0.01, future.shape)),
             planned_return=np.zeros(n_seeds),
-            runner_actions=seeds(rng.uniform(task.act_low, task.act_high, (runners, horizon, task.act_dim))),
-            runner_predicted=seeds(future + 0.05 * rng.standard_normal((runners, *future.shape))),
-            runner_returns=np.zeros((n_seeds, runners)),
+            candidate_actions=seeds(rng.uniform(task.act_low, task.act_high, (runners, horizon, task.act_dim))),
+            candidate_predicted=seeds(future + 0.05 * rng.standard_normal((runners, *future.shape))),
+            candidate_returns=np.zeros((n_seeds, runners)),
         )
         events.append(
             StepEvent(

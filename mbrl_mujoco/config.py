@@ -26,9 +26,22 @@ PAPER_HIDDEN: dict[str, dict[str, tuple[int, int]]] = {
     "half_cheetah": {"det_nn": (3, 250), "det_ensemble": (3, 250), "concrete_dropout": (3, 1024), "anchored_ensemble": (2, 500)},
 }
 
+PAPER_HIDDEN_AS: dict[str, str] = {"prob_ensemble": "det_ensemble"}
+"""NN models that the paper does not have, and the model of Table 4 whose widths each takes in the paper profile.
+The probabilistic ensemble (PETS) is not in the paper, and its authors' code has none either (their option
+`probabilistic_ensemble` builds the anchored ensemble, models/PNN.py), so no width of theirs exists: it takes the
+deterministic ensemble's, the same networks with a variance head, so that the two differ only in the loss."""
+
 PROFILES = ("paper", "quick")
-NN_MODELS = tuple(next(iter(PAPER_HIDDEN.values())))
-"""The NN-based models, the rows of Table 4."""
+NN_MODELS = (*next(iter(PAPER_HIDDEN.values())), *PAPER_HIDDEN_AS)
+"""The NN-based models: the rows of Table 4, then those that borrow a row's widths."""
+
+
+def paper_hidden(env: str, model: str) -> tuple[int, ...]:
+    """The hidden widths of `model` on `env` in the paper profile (Table 4, or the row it borrows); () for a model
+    without hidden layers."""
+    layers, width = PAPER_HIDDEN[env].get(PAPER_HIDDEN_AS.get(model, model), (0, 0))
+    return (width,) * layers
 
 
 @dataclass(frozen=True)
@@ -100,18 +113,29 @@ class ModelConfig:
     dropout_masks: str = "per_pass"
     """Concrete dropout's masks at prediction: 'per_row' (each query its own, as Keras draws them, the authors'
     code) or 'per_pass' (one set per MC pass shared by all queries, ours)."""
+    pe_propagation: str = "mean"
+    """How the probabilistic ensemble plans: 'mean' (the ensemble mean fed back, as every model) or 'ts_inf'
+    (PETS's TS-∞: each sequence follows one member, drawn per sequence, for the whole horizon, on its mean)."""
     train: TrainConfig = field(default_factory=TrainConfig)
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Random shooting and exploration (DESIGN §2)."""
+    """The planner and exploration (DESIGN §2). `name` picks the planner (`planning.planner_class`: random shooting,
+    the paper's, or CEM, or a plugin); N sequences of H steps per plan, whatever the planner does with them, so
+    that planners compare at equal model calls. The `cem_*` fields are CEM's (planning/cem.py, PETS's defaults)."""
 
     n_sequences: int = 500
     horizon: int = 20
     epsilon: float = 0.01
     n_explore_candidates: int = 50
     n_runners_up: int = 3
+    name: str = "random_shooting"
+    cem_iterations: int = 5
+    cem_elite_fraction: float = 0.1
+    cem_alpha: float = 0.1
+    cem_plan: str = "mean"
+    cem_warm_start: bool = True
 
 
 DTYPES = ("float32", "float64")
@@ -198,6 +222,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "model.anchor_lambda": ("per_output", "plain"),
     "model.anchor_init": ("separate", "anchor"),
     "model.dropout_masks": ("per_row", "per_pass"),
+    "model.pe_propagation": ("mean", "ts_inf"),
+    "planner.cem_plan": ("mean", "best"),
 }
 """The string options and their values, the authors' first."""
 
@@ -235,6 +261,7 @@ def _validate_model(cfg: ModelConfig) -> None:
 
 def _validate_planner(cfg: PlannerConfig) -> None:
     _check_positive(cfg, "n_sequences", "horizon", "n_explore_candidates")
+    _check_choices(cfg, "planner.")
     if not 0 <= cfg.epsilon <= 1:
         raise ValueError(f"PlannerConfig.epsilon must lie in [0, 1], got {cfg.epsilon}")
     if not 0 <= cfg.n_runners_up < cfg.n_sequences:
@@ -247,8 +274,8 @@ def _validate_planner(cfg: PlannerConfig) -> None:
 # ---------------------------------------------------------------------------------------------------------------
 # Profiles
 
-ENSEMBLE_MEMBERS = {"det_ensemble": 5, "anchored_ensemble": 5}
-"""E = 5 for both ensembles (paper §3.1)."""
+ENSEMBLE_MEMBERS = {"det_ensemble": 5, "anchored_ensemble": 5, "prob_ensemble": 5}
+"""E = 5 for the ensembles (paper §3.1; PETS's probabilistic ensemble has 5 members too)."""
 
 # The quick profile, per task: (episodes, random-shooting sequences N, planning horizon H, steps per episode or None
 # for the task's full horizon). Chosen by measurement so that one cell of 5 seeds takes about half a minute of one
@@ -271,10 +298,9 @@ QUICK_MEMBERS = 3
 def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int, int | None]:
     """DESIGN §2 exactly: Table 4 widths, E = 5, T = 20, N = 500, H = 20, ε = 0.01, 50 IG candidates, Table 2
     episodes, the faithful (unfitted) GP, no standardisation."""
-    layers, width = PAPER_HIDDEN[env].get(model, (0, 0))
     model_cfg = ModelConfig(
         name=model,
-        hidden=(width,) * layers,
+        hidden=paper_hidden(env, model),
         members=ENSEMBLE_MEMBERS.get(model, 1),
         mc_samples=20,
         gp_mode="faithful",
@@ -296,7 +322,7 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
     are unchanged.
     """
     episodes, n_sequences, horizon, steps = QUICK_PLAN[env]
-    layers = 2 if model in PAPER_HIDDEN[env] else 0
+    layers = 2 if model in NN_MODELS else 0
     model_cfg = ModelConfig(
         name=model,
         hidden=(QUICK_WIDTH,) * layers,
@@ -330,6 +356,9 @@ AUTHORS_CHOICES: dict[str, dict[str, Any]] = {
                           "model.anchor_lambda": "per_output", "model.anchor_init": "separate",
                           "model.output_bias": False, "model.regularizer_n": "capacity"},
     "gp": {"model.gp_kernel": "shared", "model.gp_normalize": "mean_std"},
+    # Not the authors' model (PAPER_HIDDEN_AS): it takes their training procedure, the benchmark's, so that it is
+    # fitted as the other ensembles are (each member its own order, as PETS's members too).
+    "prob_ensemble": {**_KERAS_TRAINING, "model.train.member_order": "own"},
 }
 """Per model, the settings (as `--set` keys) in which the authors' public code fixes what the paper leaves open
 (AUTHORS_CODE.md gives each one's file). Both profiles take them: they are the algorithm, not its size. Each
@@ -528,6 +557,23 @@ def uses_setting(model: str, key: str) -> bool:
     return not key.startswith("model.") or key.split(".")[1] in model_class(model).settings
 
 
+PLANNER_SHARED = ("n_sequences", "horizon", "epsilon", "n_explore_candidates", "n_runners_up", "name")
+"""The PlannerConfig fields every planner (and the exploration) reads; the others are one planner's `settings`."""
+
+
+def _check_planner(config: RunConfig, overrides: Mapping[str, str]) -> None:
+    """The planner exists, accepts its configuration, and reads every `planner.*` setting given."""
+    from mbrl_mujoco.planning import planner_class
+
+    cls = planner_class(config.planner.name)
+    unused = [key for key in overrides if key.startswith("planner.")
+              and key.split(".")[1] not in (*PLANNER_SHARED, *cls.settings)]
+    if unused:
+        raise ValueError(f"planner {config.planner.name} does not use the setting{'s' if len(unused) > 1 else ''} "
+                         f"{', '.join(unused)}; its own settings: {', '.join(cls.settings) or 'none'}")
+    cls.check_config(config.planner)
+
+
 def resolve_device(device: str) -> str:
     """'auto' → 'cuda' when a GPU is visible, else 'cpu'; 'cuda' without a GPU is an error."""
     import torch
@@ -599,6 +645,7 @@ def resolve_config(
     config = replace(config, task_options=options)
     _validate_model(config.model)
     _validate_planner(config.planner)
+    _check_planner(config, overrides or {})
     if config.task_options:
         task = get_task(env, **config.task_options)  # the task validates its option values
     _check_memory(config, task.obs_dim, task.act_dim)

@@ -13,20 +13,22 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Plan:
-    """What random shooting chose for each seed, and what it believed would happen.
+    """What the planner chose for each seed, and what it believed would happen.
 
     `actions (S × H × act_dim)`, `predicted (S × H × obs_dim)` the model's predicted observations after each action,
-    `epistemic` the same shape or None, `planned_return (S,)`. The runners-up carry a K axis after S:
-    `runner_actions (S × K × H × act_dim)`, `runner_predicted (S × K × H × obs_dim)`, `runner_returns (S × K)`.
+    `epistemic` the same shape or None, `planned_return (S,)`. The candidates are the other sequences the planner
+    shows beside its choice (random shooting's runners-up, CEM's best of its last population), with a K axis after
+    S: `candidate_actions (S × K × H × act_dim)`, `candidate_predicted (S × K × H × obs_dim)`,
+    `candidate_returns (S × K)`.
     """
 
     actions: np.ndarray
     predicted: np.ndarray
     epistemic: np.ndarray | None
     planned_return: np.ndarray
-    runner_actions: np.ndarray
-    runner_predicted: np.ndarray
-    runner_returns: np.ndarray
+    candidate_actions: np.ndarray
+    candidate_predicted: np.ndarray
+    candidate_returns: np.ndarray
 
 
 @dataclass(frozen=True)

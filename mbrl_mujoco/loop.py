@@ -19,8 +19,8 @@ from mbrl_mujoco.config import RunConfig, config_to_dict
 from mbrl_mujoco.events import EpisodeEvent, Observer, StepEvent
 from mbrl_mujoco.models import model_class
 from mbrl_mujoco.models.base import DynamicsModel
+from mbrl_mujoco.planning import planner_class
 from mbrl_mujoco.planning.exploration import Explorer
-from mbrl_mujoco.planning.random_shooting import RandomShooting
 from mbrl_mujoco.seeding import seed_streams
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.tasks import Task, get_task
@@ -92,12 +92,11 @@ def prediction_diagnostics(
     state (the oracle) is measured through `imagine` from `physics (S × T × nstate)`, the state before each step.
     """
     s, t, _ = obs.shape
-    try:
-        pred = model.predict(torch.cat([obs, actions], dim=-1), variance=True)
-    except NotImplementedError:
+    if model.predicts_from_state:
         if physics is None:
-            raise
+            raise ValueError(f"{type(model).__name__} predicts only from the physics state: pass physics=")
         return _imagined_diagnostics(model, obs, actions, next_obs, horizon, physics)
+    pred = model.predict(torch.cat([obs, actions], dim=-1), variance=True)
     error = next_obs - (obs + pred.mean)
     out = {"one_step_mse": (error**2).mean(dim=(1, 2))}
     terms = [v for v in (pred.epistemic, pred.aleatoric) if v is not None]
@@ -134,7 +133,8 @@ def _imagined_diagnostics(model, obs, actions, next_obs, horizon, physics) -> di
     one_step, open_loop = [], []
     for i in range(t):
         steps = min(horizon, t - i)
-        imagined = model.imagine(obs[:, i], actions[:, None, i : i + steps], physics=physics[:, i])[:, 0]
+        model.observe_state(physics[:, i])
+        imagined = model.imagine(obs[:, i], actions[:, None, i : i + steps])[:, 0]
         one_step.append(((imagined[:, 0] - next_obs[:, i]) ** 2).mean(dim=-1))
         if steps == horizon:
             open_loop.append(((imagined[:, -1] - next_obs[:, i + horizon - 1]) ** 2).mean(dim=-1))
@@ -173,10 +173,12 @@ class CellResult:
 
 
 def build_model(config: RunConfig, task: Task, generators: Sequence[torch.Generator]) -> DynamicsModel:
-    """The cell's batched model: one parameter set per seed, on the run's device and dtype."""
-    return model_class(config.model.name).for_task(
+    """The cell's batched model: one parameter set per seed, on the run's device and dtype (a model that predicts
+    from the simulator's state, the oracle, is also told which simulator)."""
+    cls = model_class(config.model.name)
+    return cls.for_task(
         task,
-        backend=config.backend,
+        **({"backend": config.backend} if cls.predicts_from_state else {}),
         config=config.model,
         generators=list(generators),
         device=config.device,
@@ -216,7 +218,7 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim)
     n_seeds = len(streams)
     horizon = task.horizon if config.episode_steps is None else config.episode_steps
     model = build_model(config, task, [s.model for s in streams])
-    planner = RandomShooting(task, model, config.planner, [s.planner for s in streams])
+    planner = planner_class(config.planner.name)(task, model, config.planner, [s.planner for s in streams])
     explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
     buffer = ReplayBuffer(n_seeds, config.buffer_size, task.obs_dim, task.act_dim, device=device)
     step_observers = [o for o in observers if getattr(o, "wants_steps", False)]
@@ -237,10 +239,11 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim)
             clock["training"] += time.perf_counter() - tic
 
         tic = time.perf_counter()
+        planner.reset()
         obs = sim.reset([s.reset for s in streams])
         clock["simulation"] += time.perf_counter() - tic
         for step in range(horizon):
-            physics = ep_physics[:, step] = sim.get_state()  # the oracle plans from it
+            physics = ep_physics[:, step] = sim.get_state()
             tic = time.perf_counter()
             explored = explorer.coin(episode)
             if episode == 0:
@@ -248,8 +251,9 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim)
                 action = explorer.random_action().to("cpu", torch.float64).numpy()
             else:
                 obs_t = torch.as_tensor(obs, device=device, dtype=dtype)
+                model.observe_state(physics)  # the oracle plans from it; learnt models ignore it
                 with torch.no_grad():
-                    plan = planner(obs_t, physics=physics, uncertainty=bool(step_observers))
+                    plan = planner(obs_t, uncertainty=bool(step_observers))
                     exploration = explorer(obs_t, explored)
                 action = plan.actions[:, 0].copy()
                 if exploration is not None:

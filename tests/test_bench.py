@@ -502,15 +502,15 @@ def test_a_live_writers_cell_is_taken_not_run_again(tmp_path):
 @pytest.mark.slow
 def test_ray_executor_gives_the_local_table(tmp_path):
     """The real loop on a tiny grid: a local Ray cluster of 2 CPUs started here, against the local process pool."""
-    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray")
     grid_args = dict(envs="pendulum", models="det_nn,gp", episodes=3)
     local, remote = tmp_path / "local.db", tmp_path / "ray.db"
     assert cli_main(bench_args(local, "--workers", "2", "--threads", "1", **grid_args)) == 0
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    head = grid.RayExecutor(None, threads=1, num_cpus=2)  # as bench starts one: on loopback only
     try:
         assert cli_main(bench_args(remote, "--executor", "ray", "--threads", "1", **grid_args)) == 0
     finally:
-        ray.shutdown()
+        head.close()
     assert episodes_of(local) == episodes_of(remote)
     tables = [_table_text(db).split("### Compute time")[0] for db in (local, remote)]
     assert "Gaussian Process" in tables[0] and tables[0] == tables[1]

@@ -13,6 +13,7 @@ import mbrl_mujoco.loop as loop
 from mbrl_mujoco.cli import main
 from mbrl_mujoco.events import BaseObserver
 from mbrl_mujoco.config import (
+    NN_MODELS,
     PAPER_HIDDEN,
     ModelConfig,
     PlannerConfig,
@@ -195,21 +196,22 @@ def test_no_store_runs_without_a_file(capsys, tmp_path, monkeypatch):
 
 
 def test_paper_profile_is_the_papers_procedure():
+    ensembles = ("det_ensemble", "anchored_ensemble", "prob_ensemble")
     for env, table in PAPER_HIDDEN.items():
-        for model in ("det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble", "gp", "oracle"):
+        for model in ("det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble", "prob_ensemble", "gp", "oracle"):
             config = resolve_config(env, model, profile="paper", seeds=range(5), device="cpu")
             assert config.planner == PlannerConfig(n_sequences=500, horizon=20, epsilon=0.01, n_explore_candidates=50)
             assert config.buffer_size == 2000 and config.dtype == "float32" and config.seeds == (0, 1, 2, 3, 4)
-            if model in table:  # the NN models train as the authors' Keras models did
+            if model in NN_MODELS:  # the NN models train as the authors' Keras models did
                 assert config.model.train == TrainConfig(
                     lr=1e-3, batch_size=32, max_epochs=30, val_fraction=0.1, patience=10, val_split="newest",
                     keep_optimizer=True, restore_best="early_stop",
-                    member_order="own" if model in ("det_ensemble", "anchored_ensemble") else "shared")
+                    member_order="own" if model in ensembles else "shared")
             assert not config.model.standardize
-            if model in table:
-                layers, width = table[model]
+            if model in NN_MODELS:  # Table 4; the probabilistic ensemble, not in the paper, the det. ensemble's
+                layers, width = table["det_ensemble" if model == "prob_ensemble" else model]
                 assert config.model.hidden == (width,) * layers
-            assert config.model.members == (5 if model in ("det_ensemble", "anchored_ensemble") else 1)
+            assert config.model.members == (5 if model in ensembles else 1)
     assert resolve_config("pendulum", "concrete_dropout", profile="paper", seeds=(0,), device="cpu").model.mc_samples == 20
     assert resolve_config("reacher", "gp", profile="paper", seeds=(0,), device="cpu").model.gp_mode == "faithful"
     episodes = {"pendulum": 50, "inverted_pendulum": 35, "inverted_double_pendulum": 100, "reacher": 50, "hopper": 100, "half_cheetah": 100}
@@ -284,7 +286,8 @@ def test_models_command_lists_settings_per_profile(capsys):
     assert "1024×1024×1024" in out and "concrete_dropout" in out and "quick" in out and "paper" in out
     assert main(["models", "--env", "pendulum", "--profile", "paper", "--format", "json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert {r["model"]["name"] for r in rows} == {"det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble", "gp", "oracle"}
+    assert {r["model"]["name"] for r in rows} == {"det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble",
+                                                  "prob_ensemble", "gp", "oracle"}
     ensemble = next(r for r in rows if r["model"]["name"] == "det_ensemble")
     assert ensemble["model"]["members"] == 5 and ensemble["model"]["hidden"] == [32, 32] and ensemble["episodes"] == 50
     assert main(["models", "--keys"]) == 0
@@ -303,6 +306,7 @@ def test_the_authors_choices_are_the_defaults_and_ours_is_one_flag():
         "anchored_ensemble": dict(anchor_lambda="per_output", anchor_init="separate", output_bias=False,
                                   regularizer_n="capacity", loss_reduction="mean"),
         "gp": dict(gp_kernel="shared", gp_normalize="mean_std", gp_mode="faithful"),
+        "prob_ensemble": dict(pe_propagation="mean"),  # not the authors' model: their training only
     }
     for profile in ("paper", "quick"):
         for model, settings in expected.items():

@@ -210,7 +210,8 @@ def test_oracle_predicts_exactly():
 
 @pytest.mark.parametrize(
     "env, model",
-    [("pendulum", "det_nn"), ("reacher", "det_ensemble"), ("reacher", "concrete_dropout"), ("reacher", "oracle"), ("reacher", "gp")],
+    [("pendulum", "det_nn"), ("reacher", "det_ensemble"), ("reacher", "concrete_dropout"), ("reacher", "prob_ensemble"),
+     ("reacher", "oracle"), ("reacher", "gp")],
 )
 def test_seed_independence(env, model):
     # ε raised so that seeds explore often, each on its own coin: the streams must not leak across seeds.

@@ -1,4 +1,4 @@
-"""The four NN-based models on a 1-D toy: fit, epistemic uncertainty away from the data, concrete dropout's learnt
+"""The five NN-based models on a 1-D toy: fit, epistemic uncertainty away from the data, concrete dropout's learnt
 rate and heteroscedastic noise, the prediction paths, standardisation, and the registry; the losses, the
 initialisations and the prediction masks against hand computations, under our settings and the authors'."""
 
@@ -15,8 +15,8 @@ from mbrl_mujoco.models.mlp import HE_NORMAL_STD_CORRECTION
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.tasks import get_task
 
-NN_MODELS = ("det_nn", "det_ensemble", "anchored_ensemble", "concrete_dropout")
-UNCERTAIN_MODELS = ("det_ensemble", "anchored_ensemble", "concrete_dropout")
+NN_MODELS = ("det_nn", "det_ensemble", "anchored_ensemble", "concrete_dropout", "prob_ensemble")
+UNCERTAIN_MODELS = ("det_ensemble", "anchored_ensemble", "concrete_dropout", "prob_ensemble")
 F64 = torch.float64
 NOISE_STD = 0.1
 
@@ -27,6 +27,7 @@ AUTHORS_MODEL = {
     "anchored_ensemble": dict(loss_reduction="mean", anchor_lambda="per_output", anchor_init="separate",
                               output_bias=False, regularizer_n="capacity"),
     "concrete_dropout": dict(regularizer_n="capacity", dropout_masks="per_row"),
+    "prob_ensemble": {},  # not the authors' model: only their training (AUTHORS_TRAIN) applies
 }
 """Every option at the authors' value, per model (written out here, independent of the profiles)."""
 CAPACITY = 2000
@@ -56,6 +57,7 @@ TOY = {
     "det_ensemble": dict(hidden=(50, 50), epochs=100),
     "anchored_ensemble": dict(hidden=(50, 50), epochs=100),
     "concrete_dropout": dict(hidden=(128, 128), epochs=100),
+    "prob_ensemble": dict(hidden=(50, 50), epochs=100),
 }
 GRID = torch.linspace(-1, 1, 101, dtype=F64).view(1, -1, 1)
 FAR = torch.full((1, 1, 1), 3.0, dtype=F64)

@@ -32,7 +32,8 @@ def test_imagine_equals_stepping_the_simulator(task, horizon):
     physics, obs = sim.get_state(), sim.observation()
     actions = random_actions(task, np.random.default_rng(7), (n_seeds, n_seq, horizon), beyond=1.2)
     oracle = make_oracle(task, n_seeds)
-    predicted = oracle.imagine(torch.as_tensor(obs), torch.as_tensor(actions), physics=physics)
+    oracle.observe_state(physics)
+    predicted = oracle.imagine(torch.as_tensor(obs), torch.as_tensor(actions))
     assert predicted.shape == (n_seeds, n_seq, horizon, task.obs_dim) and predicted.dtype == torch.float64
     for n in range(n_seq):
         sim.set_state(physics)
@@ -44,9 +45,9 @@ def test_imagine_returns_the_models_dtype_and_device():
     task = ToyHopper()
     sim = started_sim(task, 1)
     actions = torch.zeros(1, 2, 3, task.act_dim)
-    predicted = make_oracle(task, 1, dtype=torch.float32).imagine(
-        torch.as_tensor(sim.observation()), actions, physics=sim.get_state()
-    )
+    oracle = make_oracle(task, 1, dtype=torch.float32)
+    oracle.observe_state(sim.get_state())
+    predicted = oracle.imagine(torch.as_tensor(sim.observation()), actions)
     assert predicted.dtype == torch.float32 and predicted.device.type == "cpu"
     assert predicted.shape == (1, 2, 3, task.obs_dim)
 
@@ -55,7 +56,9 @@ def test_imagine_does_not_disturb_the_caller_simulator():
     task = ToyHopper()
     sim = started_sim(task, 2)
     states = sim.get_state()
-    make_oracle(task, 2).imagine(torch.zeros(2, task.obs_dim), torch.zeros(2, 4, 5, task.act_dim), physics=states)
+    oracle = make_oracle(task, 2)
+    oracle.observe_state(states)
+    oracle.imagine(torch.zeros(2, task.obs_dim), torch.zeros(2, 4, 5, task.act_dim))
     np.testing.assert_array_equal(sim.get_state(), states)
 
 
@@ -72,15 +75,16 @@ def test_bad_input_gets_clear_errors():
     oracle = make_oracle(task, 2)
     sim = started_sim(task, 2)
     obs, physics = torch.as_tensor(sim.observation()), sim.get_state()
-    with pytest.raises(ValueError, match="physics=sim.get_state"):
+    with pytest.raises(ValueError, match=r"true state first: observe_state\(sim.get_state\(\)\)"):
         oracle.imagine(obs, torch.zeros(2, 1, 1, task.act_dim))
     with pytest.raises(ValueError, match="one row per seed"):
-        oracle.imagine(obs, torch.zeros(2, 1, 1, task.act_dim), physics=physics[:1])
+        oracle.observe_state(physics[:1])
+    oracle.observe_state(physics)
     with pytest.raises(ValueError, match=r"\(S, N, H, 2\)"):
-        oracle.imagine(obs, torch.zeros(2, 1, task.act_dim), physics=physics)
+        oracle.imagine(obs, torch.zeros(2, 1, task.act_dim))
     with pytest.raises(ValueError, match="NaN or infinite"):
-        oracle.imagine(obs, torch.full((2, 1, 1, task.act_dim), float("nan")), physics=physics)
-    with pytest.raises(NotImplementedError, match="only through imagine"):
+        oracle.imagine(obs, torch.full((2, 1, 1, task.act_dim), float("nan")))
+    with pytest.raises(NotImplementedError, match="only through observe_state"):
         oracle.predict(torch.zeros(2, 5, task.obs_dim + task.act_dim))
     with pytest.raises(ValueError, match="inputs"):
         oracle.fit(torch.full((2, 4, task.obs_dim + task.act_dim), float("inf")), torch.zeros(2, 4, task.obs_dim))

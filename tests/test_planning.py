@@ -86,8 +86,8 @@ def test_picks_best_action_of_the_reward():
     plan = planner_for(task, model, n=20000, h=1)(torch.zeros(3, 2, dtype=torch.float64))
     np.testing.assert_allclose(plan.actions[:, 0], np.tile(target.numpy(), (3, 1)), atol=0.03)
     # runners-up are sorted below the best
-    assert (plan.runner_returns <= plan.planned_return[:, None]).all()
-    assert (np.diff(plan.runner_returns, axis=1) <= 0).all()
+    assert (plan.candidate_returns <= plan.planned_return[:, None]).all()
+    assert (np.diff(plan.candidate_returns, axis=1) <= 0).all()
 
 
 def test_actions_stay_in_the_box_and_cover_it():
@@ -142,9 +142,9 @@ def test_vectorised_planner_equals_python_loop():
         np.testing.assert_allclose(plan.actions[seed], actions[best], rtol=1e-12)
         np.testing.assert_allclose(plan.predicted[seed], np.array(trajectories[best]), rtol=1e-12)
         assert plan.planned_return[seed] == pytest.approx(returns[best], rel=1e-12)
-        np.testing.assert_allclose(plan.runner_actions[seed], actions[runners], rtol=1e-12)
-        np.testing.assert_allclose(plan.runner_predicted[seed], np.array([trajectories[i] for i in runners]), rtol=1e-12)
-        np.testing.assert_allclose(plan.runner_returns[seed], [returns[i] for i in runners], rtol=1e-12)
+        np.testing.assert_allclose(plan.candidate_actions[seed], actions[runners], rtol=1e-12)
+        np.testing.assert_allclose(plan.candidate_predicted[seed], np.array([trajectories[i] for i in runners]), rtol=1e-12)
+        np.testing.assert_allclose(plan.candidate_returns[seed], [returns[i] for i in runners], rtol=1e-12)
         # epistemic along the chosen sequence: the model's variance at each state the plan believed in
         s = obs[seed].numpy()
         for t in range(h):
@@ -170,7 +170,7 @@ def test_plan_without_epistemic_and_without_uncertainty():
     plan = planner(torch.zeros(2, 1, dtype=torch.float64))
     assert plan.epistemic is None
     assert plan.actions.shape == (2, 3, 1) and plan.predicted.shape == (2, 3, 1)
-    assert plan.runner_actions.shape == (2, 2, 3, 1) and plan.runner_returns.shape == (2, 2)
+    assert plan.candidate_actions.shape == (2, 2, 3, 1) and plan.candidate_returns.shape == (2, 2)
     model.calls = 0
     planner(torch.zeros(2, 1, dtype=torch.float64), uncertainty=False)
     assert model.calls == 3  # H mean predictions, nothing more
@@ -201,9 +201,11 @@ def test_model_without_epistemic_explores_uniformly():
     candidates = torch.rand(2, 50, 1, dtype=torch.float64)
     assert torch.equal(information_gain(model, torch.zeros(2, 1, dtype=torch.float64), candidates), candidates[:, 0])
 
-    class NoPredict(LinearModel):  # like the oracle: predicts only through imagine
+    class NoPredict(LinearModel):  # like the oracle: predicts only from the physics state, through imagine
+        predicts_from_state = True
+
         def predict(self, inputs, *, variance=True):
-            raise NotImplementedError
+            raise AssertionError("information gain asked a model that predicts from the state for its variance")
 
     model = NoPredict(torch.zeros(2, 1, 1), torch.eye(1).expand(2, 1, 1))
     assert torch.equal(information_gain(model, torch.zeros(2, 1, dtype=torch.float64), candidates), candidates[:, 0])

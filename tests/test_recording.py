@@ -20,7 +20,7 @@ from mbrl_mujoco.viz.recording import EpisodeSelection, RerunRecorder, check_rec
 SEEDS = (3, 8)
 RECORDED = 8  # the second seed, so a wrong seed index shows
 HORIZON = 5
-RUNNERS_UP = 2
+CANDIDATES = 2
 
 
 class Capture(BaseObserver):
@@ -78,7 +78,7 @@ def run(tmp_path_factory, task):
     )
     path = tmp_path_factory.mktemp("rec") / "run.rrd"
     capture = Capture()
-    recorder = RerunRecorder(path, task, episodes="all", seed=RECORDED, runners_up=RUNNERS_UP)
+    recorder = RerunRecorder(path, task, episodes="all", seed=RECORDED, candidates=CANDIDATES)
     run_cell(config, [capture, recorder])
     return capture, path, read_rrd(path)
 
@@ -116,12 +116,12 @@ def test_entities_and_step_counts(run, task):
         assert [r["step"] for r in rows] == [e.step for e in capture.steps]
         assert [r["episode"] for r in rows] == [e.episode for e in capture.steps]
         assert len(temporal[f"/obs/{name}/planned"]) == len(planned) - 1  # the last step's prediction has no row
-        for part in ("chosen", "executed", "runners_up"):
+        for part in ("chosen", "executed", "candidates"):
             assert len(temporal[f"/plan/{name}/{part}"]) == len(planned)
         assert f"/obs/{name}/band" not in temporal  # the oracle has no epistemic variance
     for entity in ("/reward", "/explored", "/action/torque", "/world/bodies/pole", "/world/executed"):
         assert len(temporal[entity]) == n_steps, entity
-    for entity in ("/world/plan", "/world/runners_up", "/planned_return/chosen", "/planned_return/runners_up"):
+    for entity in ("/world/plan", "/world/candidates", "/planned_return/chosen", "/planned_return/candidates"):
         assert len(temporal[entity]) == len(planned), entity
     assert len(temporal["/world/trail"]) == 2  # one per episode
     # The static shapes: the pole is a capsule, the floor plane a thin box.
@@ -151,17 +151,17 @@ def test_executed_and_planned_values_equal_the_loops(run, task):
     for g, e in planned[:-1]:  # the one-step-ahead prediction sits at the step it predicts
         assert rows[g + 1]["Scalars:scalars"][0] == e.plan.predicted[s, 0, o.theta_dot]
     returns = {r["global_step"]: r["Scalars:scalars"] for r in temporal["/planned_return/chosen"]}
-    runner_returns = {r["global_step"]: r["Scalars:scalars"] for r in temporal["/planned_return/runners_up"]}
+    candidate_returns = {r["global_step"]: r["Scalars:scalars"] for r in temporal["/planned_return/candidates"]}
     chosen = {r["global_step"]: np.array(r["LineStrips2D:strips"][0]) for r in temporal["/plan/sin_theta/chosen"]}
-    runners = {r["global_step"]: np.array(r["LineStrips2D:strips"]) for r in temporal["/plan/sin_theta/runners_up"]}
+    candidate_lines = {r["global_step"]: np.array(r["LineStrips2D:strips"]) for r in temporal["/plan/sin_theta/candidates"]}
     executed = {r["global_step"]: np.array(r["LineStrips2D:strips"][0]) for r in temporal["/plan/sin_theta/executed"]}
     for g, e in planned:
         assert returns[g] == [e.plan.planned_return[s]]
-        np.testing.assert_array_equal(runner_returns[g], e.plan.runner_returns[s, :RUNNERS_UP])
+        np.testing.assert_array_equal(candidate_returns[g], e.plan.candidate_returns[s, :CANDIDATES])
         # 2D line: the observation the plan started from, then the H predictions (stored as float32 by rerun)
         np.testing.assert_allclose(chosen[g][:, 1], [e.obs[s, o.sin_theta], *e.plan.predicted[s, :, o.sin_theta]], rtol=1e-6)
-        assert runners[g].shape == (RUNNERS_UP, HORIZON + 1, 2)
-        np.testing.assert_allclose(runners[g][:, 1:, 1], e.plan.runner_predicted[s, :RUNNERS_UP, :, o.sin_theta], rtol=1e-6)
+        assert candidate_lines[g].shape == (CANDIDATES, HORIZON + 1, 2)
+        np.testing.assert_allclose(candidate_lines[g][:, 1:, 1], e.plan.candidate_predicted[s, :CANDIDATES, :, o.sin_theta], rtol=1e-6)
         followed = [e.obs[s, o.sin_theta]] + [x.next_obs[s, o.sin_theta] for x in steps[g : g + HORIZON] if x.episode == e.episode]
         np.testing.assert_allclose(executed[g][:, 1], followed, rtol=1e-6)
         assert np.all(np.diff(chosen[g][:, 0]) > 0), "x is the lead time"
@@ -196,8 +196,8 @@ def test_3d_poses_and_paths_follow_the_pendulums_angle(run, task):
         if e.plan is not None:
             predicted = e.plan.predicted[s]
             np.testing.assert_allclose(plans[g], _tip(predicted[:, o.cos_theta], predicted[:, o.sin_theta]), atol=1e-6)
-    runners = {r["global_step"]: np.array(r["LineStrips3D:strips"]) for r in temporal["/world/runners_up"]}
-    assert all(r.shape == (RUNNERS_UP, HORIZON, 3) for r in runners.values())
+    candidate_lines = {r["global_step"]: np.array(r["LineStrips3D:strips"]) for r in temporal["/world/candidates"]}
+    assert all(r.shape == (CANDIDATES, HORIZON, 3) for r in candidate_lines.values())
 
 
 def test_default_records_only_the_last_episode_and_recordings_do_not_mix(run, task, tmp_path):

@@ -273,7 +273,7 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
 
     def five_models(path, gp_seeds):
         means = {"det_nn": -30.0, "det_ensemble": -20.0, "concrete_dropout": -40.0, "anchored_ensemble": -10.0,
-                 "gp": -25.0}
+                 "gp": -25.0, "prob_ensemble": -15.0}  # the probabilistic ensemble: not in the paper
         with ResultsStore(path) as store:
             for model, value in means.items():
                 seeds = gp_seeds if model == "gp" else [0, 1]
@@ -290,7 +290,9 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
     assert "| Gaussian Process | -26.00 ± 0.00 (1 of 2 seeds) | -31.80 ± 0.36 |" in partial
     assert "| Anchored Ensembling | — / 4 |" in partial
     full = tmp_path / "full.db"
-    ranks = five_models(full, [0, 1]).split("### Ranking")[1]
+    returns, ranks = five_models(full, [0, 1]).split("### Ranking")
+    assert "| Probabilistic Ensemble (PETS) | -15.00 ± 0.58 | — |" in returns  # the paper has no such model
+    assert "Probabilistic Ensemble" not in ranks  # ranked among the paper's five only, which it does not shift:
     # ours: anchored 1, ensemble 2, gp 3, det_nn 4, dropout 5; the paper's reacher: dropout 1, gp 2, ensemble 3, ...
     for line in ["| Anchored Ensembling | 1 / 4 |", "| Deterministic Ensemble | 2 / 3 |", "| Gaussian Process | 3 / 2 |",
                  "| Deterministic NN | 4 / 5 |", "| Concrete Dropout NN | 5 / 1 |"]:

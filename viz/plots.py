@@ -26,12 +26,13 @@ MODEL_STYLES = {
     "det_ensemble": {"color": "#56B4E9"},
     "concrete_dropout": {"color": "#009E73"},
     "anchored_ensemble": {"color": "#CC79A7"},
+    "prob_ensemble": {"color": "#D55E00"},
     "gp": {"color": "#0072B2"},
     "oracle": {"color": "#333333", "linestyle": "--"},
 }
 TICK_LABELS = {"inverted_pendulum": "Inverted\nPendulum", "inverted_double_pendulum": "Inverted\nDoublePendulum"}
 """Two-line tick labels where a task's name is wider than its group of bars."""
-_FALLBACK = ["#D55E00", "#F0E442", "#999999", "#882255", "#44AA99"]
+_FALLBACK = ["#F0E442", "#999999", "#882255", "#44AA99"]
 FIGURE_FORMATS = ("png", "svg")
 
 STYLE = {

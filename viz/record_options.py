@@ -5,7 +5,7 @@ recording is asked for, so the command line starts without it.
     --record-episodes WHICH    'last' (default), 'all', or 0-based episode numbers such as 0,5,9
     --record-seed SEED         which of the run's seeds to record (default: the first)
 
-The number of runner-up plans drawn is the planner's own `planner.n_runners_up` (`--set planner.n_runners_up=5`).
+The number of candidate plans drawn is the planner's own `planner.n_runners_up` (`--set planner.n_runners_up=5`).
 """
 
 from __future__ import annotations
@@ -152,5 +152,5 @@ def record_observer(args: argparse.Namespace, config: RunConfig) -> RerunRecorde
         get_task(config.env, **config.task_options),
         episodes=selection,
         seed=seed,
-        runners_up=config.planner.n_runners_up,
+        candidates=config.planner.n_runners_up,
     )

@@ -14,11 +14,11 @@ Timelines: `step` (control step within the episode), `global_step` (control step
 | `obs/<name>/planned` | the previous step's plan's prediction of this observation (one step ahead) | steps after a planned one |
 | `obs/<name>/band` | that prediction ± 2 epistemic standard deviations (two series) | where the model has epistemic variance |
 | `plan/<name>/chosen` | 2D line: the current observation, then the chosen plan's H predictions; x is the lead time | planned steps |
-| `plan/<name>/band`, `/runners_up`, `/executed` | ± 2σ lines; the K runner-up sequences' predictions; what then actually happened over the same H steps | planned steps |
+| `plan/<name>/band`, `/candidates`, `/executed` | ± 2σ lines; the K candidate sequences' predictions; what then actually happened over the same H steps | planned steps |
 | `reward`, `explored`, `action/<actuator>` | r(s, a), 1 where the action came from exploration, the action | every step |
-| `planned_return/chosen`, `/runners_up` | the predicted return of the chosen and the runner-up sequences | planned steps |
+| `planned_return/chosen`, `/candidates` | the predicted return of the chosen and the candidate sequences | planned steps |
 | `world/bodies/<body>` | the body's pose after the step (its geoms are static children) | every step |
-| `world/plan`, `world/runners_up` | the task point (pole tip, fingertip, torso) along the predicted states, through the task's kinematics | planned steps |
+| `world/plan`, `world/candidates` | the task point (pole tip, fingertip, torso) along the predicted states, through the task's kinematics | planned steps |
 | `world/executed` | the same point along the executed states over the plan's H steps | every step |
 | `world/trail` | the point's whole executed path in the episode | once per episode, at its first step |
 
@@ -81,15 +81,15 @@ class _Row:
     predicted: np.ndarray | None  # H × obs_dim
     epistemic: np.ndarray | None  # H × obs_dim (variance)
     planned_return: float
-    runner_predicted: np.ndarray | None  # K × H × obs_dim
-    runner_returns: np.ndarray | None  # K
+    candidate_predicted: np.ndarray | None  # K × H × obs_dim
+    candidate_returns: np.ndarray | None  # K
 
 
 class RerunRecorder(BaseObserver):
     """Writes one seed's chosen episodes to a rerun recording (see the module docstring for what it holds).
 
     `episodes`: an `EpisodeSelection` or its text ('last', 'all', '0,5,9'). `seed`: which of the run's seeds to
-    record (a seed value, default the first). `runners_up`: how many runner-up sequences to draw (at most what the
+    record (a seed value, default the first). `candidates`: how many candidate sequences to draw (at most what the
     planner reports). The file is created when the run starts and complete once the run ends (`on_run_end`).
     """
 
@@ -102,16 +102,16 @@ class RerunRecorder(BaseObserver):
         *,
         episodes: str | EpisodeSelection = "last",
         seed: int | None = None,
-        runners_up: int = 3,
+        candidates: int = 3,
         application_id: str = APPLICATION_ID,
     ):
-        if runners_up < 0:
-            raise ValueError(f"runners_up must be at least 0, got {runners_up}")
+        if candidates < 0:
+            raise ValueError(f"candidates must be at least 0, got {candidates}")
         self.path = check_record_path(path)
         self.task = task
         self.selection = EpisodeSelection.parse(episodes)
         self.seed = seed
-        self.runners_up = int(runners_up)
+        self.candidates = int(candidates)
         self.application_id = application_id
         self.kinematics, self._qpos_from_obs = task_view(task)
         self.recorded_episodes: list[int] = []
@@ -170,15 +170,15 @@ class RerunRecorder(BaseObserver):
     def _row(self, event: StepEvent, global_step: int) -> _Row:
         s = self._seed_index
         plan = event.plan
-        predicted = epistemic = runner_predicted = runner_returns = None
+        predicted = epistemic = candidate_predicted = candidate_returns = None
         planned_return = float("nan")
         if plan is not None:
-            k = min(self.runners_up, plan.runner_predicted.shape[1])
+            k = min(self.candidates, plan.candidate_predicted.shape[1])
             predicted = np.array(plan.predicted[s], dtype=np.float64)
             epistemic = None if plan.epistemic is None else np.array(plan.epistemic[s], dtype=np.float64)
             planned_return = float(plan.planned_return[s])
-            runner_predicted = np.array(plan.runner_predicted[s, :k], dtype=np.float64)
-            runner_returns = np.array(plan.runner_returns[s, :k], dtype=np.float64)
+            candidate_predicted = np.array(plan.candidate_predicted[s, :k], dtype=np.float64)
+            candidate_returns = np.array(plan.candidate_returns[s, :k], dtype=np.float64)
         return _Row(
             episode=int(event.episode),
             step=int(event.step),
@@ -192,8 +192,8 @@ class RerunRecorder(BaseObserver):
             predicted=predicted,
             epistemic=epistemic,
             planned_return=planned_return,
-            runner_predicted=runner_predicted,
-            runner_returns=runner_returns,
+            candidate_predicted=candidate_predicted,
+            candidate_returns=candidate_returns,
         )
 
     # ------------------------------------------------------------ writing
@@ -254,23 +254,23 @@ class RerunRecorder(BaseObserver):
         n_plans = len(planned)
         predicted = np.stack([r.predicted for r in planned])  # P × H × D
         has_band = all(r.epistemic is not None for r in planned)
-        k = min(r.runner_predicted.shape[0] for r in planned)
-        runners = np.stack([r.runner_predicted[:k] for r in planned])  # P × K × H × D
+        k = min(r.candidate_predicted.shape[0] for r in planned)
+        shown = np.stack([r.candidate_predicted[:k] for r in planned])  # P × K × H × D
 
         # -- returns
         self._send("planned_return/chosen", times, rr.Scalars.columns(scalars=[r.planned_return for r in planned]))
         if k:
-            returns = np.stack([r.runner_returns[:k] for r in planned])
-            self._send("planned_return/runners_up", times, rr.Scalars.columns(scalars=returns.ravel()).partition([k] * n_plans))
+            returns = np.stack([r.candidate_returns[:k] for r in planned])
+            self._send("planned_return/candidates", times, rr.Scalars.columns(scalars=returns.ravel()).partition([k] * n_plans))
 
         # -- 3D: the task point along the predicted states
         anchors = qpos[plan_rows]
         plan_points = kin.points_from_qpos(self._qpos_from_obs(predicted, anchors, task.dt))
         self._send("world/plan", times, rr.LineStrips3D.columns(strips=list(plan_points)))
         if k:
-            runner_q = self._qpos_from_obs(runners, np.repeat(anchors[:, None], k, axis=1), task.dt)
-            runner_points = kin.points_from_qpos(runner_q).reshape(n_plans * k, horizon, 3)
-            self._send("world/runners_up", times, rr.LineStrips3D.columns(strips=list(runner_points)).partition([k] * n_plans))
+            candidate_q = self._qpos_from_obs(shown, np.repeat(anchors[:, None], k, axis=1), task.dt)
+            candidate_points = kin.points_from_qpos(candidate_q).reshape(n_plans * k, horizon, 3)
+            self._send("world/candidates", times, rr.LineStrips3D.columns(strips=list(candidate_points)).partition([k] * n_plans))
 
         # -- one step ahead, aligned with the observation it predicts (the next row)
         ahead = [j for j, i in enumerate(plan_rows) if i + 1 < len(rows)]
@@ -301,8 +301,8 @@ class RerunRecorder(BaseObserver):
                 bounds = np.stack([predicted[:, :, d] - sigma[:, :, d], predicted[:, :, d] + sigma[:, :, d]], 1)  # P × 2 × H
                 self._send(f"plan/{name}/band", times, rr.LineStrips2D.columns(strips=list(_lines(x, start, bounds).reshape(-1, horizon + 1, 2))).partition([2] * n_plans))
             if k:
-                lines = _lines(x, start, runners[:, :, :, d]).reshape(-1, horizon + 1, 2)
-                self._send(f"plan/{name}/runners_up", times, rr.LineStrips2D.columns(strips=list(lines)).partition([k] * n_plans))
+                lines = _lines(x, start, shown[:, :, :, d]).reshape(-1, horizon + 1, 2)
+                self._send(f"plan/{name}/candidates", times, rr.LineStrips2D.columns(strips=list(lines)).partition([k] * n_plans))
 
     # ------------------------------------------------------------ static content and layout
 
@@ -318,7 +318,7 @@ class RerunRecorder(BaseObserver):
             for archetype in archetypes:
                 rec.log(path, archetype, static=True)
         rec.log("world/plan", rr.LineStrips3D.from_fields(colors=[_PLANNED], radii=[_LINE]), static=True)
-        rec.log("world/runners_up", rr.LineStrips3D.from_fields(colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
+        rec.log("world/candidates", rr.LineStrips3D.from_fields(colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
         rec.log("world/executed", rr.LineStrips3D.from_fields(colors=[_EXECUTED], radii=[_LINE]), static=True)
         rec.log("world/trail", rr.LineStrips3D.from_fields(colors=[_TRAIL], radii=[_THIN_LINE]), static=True)
         for name in self.task.obs_names:
@@ -329,18 +329,18 @@ class RerunRecorder(BaseObserver):
                 rr.SeriesLines(colors=[_BAND, _BAND], names=[f"−{BAND_SIGMAS:g}σ", f"+{BAND_SIGMAS:g}σ"], widths=[0.5, 0.5]),
                 static=True,
             )
-            for part in ("chosen", "executed", "band", "runners_up"):  # 2D views draw y downward; flip it up
+            for part in ("chosen", "executed", "band", "candidates"):  # 2D views draw y downward; flip it up
                 rec.log(f"plan/{name}/{part}", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
             rec.log(f"plan/{name}/chosen", rr.LineStrips2D.from_fields(colors=[_PLANNED], radii=[_LINE]), static=True)
             rec.log(f"plan/{name}/executed", rr.LineStrips2D.from_fields(colors=[_EXECUTED], radii=[_LINE]), static=True)
             rec.log(f"plan/{name}/band", rr.LineStrips2D.from_fields(colors=[_BAND], radii=[_THIN_LINE]), static=True)
-            rec.log(f"plan/{name}/runners_up", rr.LineStrips2D.from_fields(colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
+            rec.log(f"plan/{name}/candidates", rr.LineStrips2D.from_fields(colors=[_RUNNER], radii=[_THIN_LINE]), static=True)
         rec.log("reward", rr.SeriesLines(colors=[_EXECUTED], names=["reward r(s, a)"]), static=True)
         rec.log("explored", rr.SeriesLines(colors=[_RUNNER], names=["explored"]), static=True)
         rec.log("planned_return/chosen", rr.SeriesLines(colors=[_PLANNED], names=["chosen"]), static=True)
         rec.log(
-            "planned_return/runners_up",
-            rr.SeriesLines(colors=[_RUNNER] * self.runners_up, names=[f"runner-up {i + 1}" for i in range(self.runners_up)]),
+            "planned_return/candidates",
+            rr.SeriesLines(colors=[_RUNNER] * self.candidates, names=[f"candidate {i + 1}" for i in range(self.candidates)]),
             static=True,
         )
         rec.log("about", rr.TextDocument(self._about(config, seed), media_type=rr.MediaType.MARKDOWN), static=True)
@@ -353,7 +353,7 @@ class RerunRecorder(BaseObserver):
             f"# {self.task.name}, seed {seed}\n\n"
             f"Model: `{model_name or 'unknown'}`. Episodes recorded: `{self.selection}`.\n\n"
             f"- **3D**: the robot after each step's action; orange: the task point (`{point}`) along the chosen plan's "
-            "predicted states; blue: the same point along what was then executed; grey: runner-up plans; "
+            "predicted states; blue: the same point along what was then executed; grey: candidate plans; "
             "green: the episode's whole path.\n"
             "- **executed vs planned**: each observation dimension over time, with the previous step's one-step-ahead "
             f"prediction and its ±{BAND_SIGMAS:g}σ epistemic band where the model has one.\n"

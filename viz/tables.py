@@ -25,6 +25,7 @@ MODEL_LABELS = {
     "det_ensemble": "Deterministic Ensemble",
     "concrete_dropout": "Concrete Dropout NN",
     "anchored_ensemble": "Anchored Ensembling",
+    "prob_ensemble": "Probabilistic Ensemble (PETS)",
     "gp": "Gaussian Process",
     "oracle": "Oracle (simulator)",
 }
@@ -106,6 +107,10 @@ PAPER_TABLE1 = {
                "anchored_ensemble": (-715.41, 38.70), "gp": (-765.24, 43.83)},
 }
 """The paper's Table 1 (mean return ± standard error over 5 seeds and all episodes; PyBullet, Gym's pendulum)."""
+PAPER_MODELS = tuple(next(iter(PAPER_TABLE1.values())))
+"""The paper's five models: rows of the comparison whether they ran or not, and the rows of its ranking. A model
+beyond them (the probabilistic ensemble, the oracle) is a row of the returns only where it ran, with — in the
+paper's columns."""
 
 
 def group_cells(cells: Sequence[CellSummary]) -> dict[tuple[str, str], list[CellSummary]]:
@@ -302,7 +307,8 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
     paper's. Other variants (single-choice ablations) are rows of the other tables, not columns here. A rank needs all five
     models of the variant on the task with all its seeds; else it is —."""
     envs = [e for e in dict.fromkeys(c.env for c in cells) if e in PAPER_TABLE1]
-    models = [*LEARNT_MODELS, *(m for m in REFERENCE_MODELS if any(c.model == m for c in cells))]
+    ran = {c.model for c in cells}
+    models = [m for m in (*LEARNT_MODELS, *REFERENCE_MODELS) if m in PAPER_MODELS or m in ran]
     ours = {(c.model, c.env, c.variant): c for c in cells}
     for c in cells:  # a run of the profile's own configuration that a bundle leaves unchanged is that bundle's too
         for name in c.held:
@@ -344,7 +350,7 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
         Table(title=f"Ranking of the five models ({where})",
               note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models of the "
                    "variant have run on all the task's seeds",
-              rows=[(m, "") for m in LEARNT_MODELS], envs=rank_columns, cells=ranks),
+              rows=[(m, "") for m in PAPER_MODELS], envs=rank_columns, cells=ranks),
     ]
 
 

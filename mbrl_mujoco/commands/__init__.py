@@ -49,3 +49,11 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
 VARIANT_HELP = ("a named bundle of settings, applied before --set: 'ours', every choice the authors' code made "
                 "where the paper is silent back to our earlier reading (the results stored before they became the "
                 "defaults); a variant is a table row of its own")
+
+PLANNER_HELP = ("the planner: random_shooting (the paper's, default), cem (PETS's cross-entropy method at the same "
+                "model calls per step), an installed plugin's name or module:Class; the same as --set planner.name=NAME")
+
+
+def with_planner(overrides: dict[str, str], planner: str | None) -> dict[str, str]:
+    """The `--set` overrides with `--planner`'s choice among them (it wins over a --set planner.name)."""
+    return overrides if planner is None else {**overrides, "planner.name": planner}

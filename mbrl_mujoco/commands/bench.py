@@ -9,7 +9,7 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from mbrl_mujoco.commands import DEFAULT_RESULTS, VARIANT_HELP, positive_int, seed_list
+from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
 from mbrl_mujoco.config import DEVICES, PROFILES, VARIANTS
 from mbrl_mujoco.sim import BACKENDS
 
@@ -34,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", choices=DEVICES, help="auto, cpu or cuda (default: auto)")
     parser.add_argument("--episodes", type=positive_int, default=None, help="episodes per seed (default: the profile's)")
     parser.add_argument("--variant", choices=VARIANTS, default=None, help=VARIANT_HELP)
+    parser.add_argument("--planner", default=None, metavar="NAME", help=PLANNER_HELP)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a configuration value in every cell, e.g. --set planner.n_sequences=100")
     parser.add_argument("--executor", default="local", choices=EXECUTORS,
@@ -112,7 +113,7 @@ def main(args: argparse.Namespace) -> int:
         models = parse_names(args.models, MODEL_NAMES, "model")
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
-        overrides = parse_set(args.overrides)
+        overrides = with_planner(parse_set(args.overrides), args.planner)
         runner = load_runner(args.cell_runner)
         unused = [key for key in overrides if not any(uses_setting(model, key) for model in models)]
         if unused:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mbrl_mujoco.commands import DEFAULT_RESULTS, VARIANT_HELP, positive_int, seed_list
+from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
 from mbrl_mujoco.config import DEVICES, PROFILES, VARIANTS, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 from mbrl_mujoco.models import MODEL_NAMES
@@ -30,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", choices=DEVICES, default="auto", help="auto (cuda if visible, default), cpu or cuda")
     parser.add_argument("--backend", choices=BACKENDS, default="mujoco", help="simulator (default mujoco)")
     parser.add_argument("--variant", choices=VARIANTS, default=None, help=VARIANT_HELP)
+    parser.add_argument("--planner", default=None, metavar="NAME", help=PLANNER_HELP)
     parser.add_argument("--results", type=Path, default=Path(DEFAULT_RESULTS), metavar="PATH", help=f"results store (default {DEFAULT_RESULTS})")
     parser.add_argument("--no-store", action="store_true", help="store nothing (a dry run that still prints the returns)")
     parser.add_argument(
@@ -48,7 +49,8 @@ def resolve(args: argparse.Namespace) -> RunConfig:
     seeds = args.seeds if args.seeds is not None else tuple(range(args.n_seeds))
     return resolve_config(
         args.env, args.model, profile=args.profile, seeds=seeds, episodes=args.episodes,
-        device=args.device, backend=args.backend, variant=args.variant, overrides=parse_set(args.settings),
+        device=args.device, backend=args.backend, variant=args.variant,
+        overrides=with_planner(parse_set(args.settings), args.planner),
     )
 
 

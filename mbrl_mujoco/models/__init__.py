@@ -7,18 +7,20 @@ from mbrl_mujoco.models.concrete_dropout import ConcreteDropoutNN
 from mbrl_mujoco.models.gp import GaussianProcess
 from mbrl_mujoco.models.mlp import AnchoredEnsemble, DeterministicEnsemble, DeterministicNN
 from mbrl_mujoco.models.oracle import Oracle
+from mbrl_mujoco.models.prob_ensemble import ProbabilisticEnsemble
 
 MODELS: dict[str, type[DynamicsModel]] = {
     "det_nn": DeterministicNN,
     "det_ensemble": DeterministicEnsemble,
     "concrete_dropout": ConcreteDropoutNN,
     "anchored_ensemble": AnchoredEnsemble,
+    "prob_ensemble": ProbabilisticEnsemble,
     "gp": GaussianProcess,
     "oracle": Oracle,
 }
 MODEL_NAMES = tuple(MODELS)
 LEARNT_MODELS = tuple(name for name, cls in MODELS.items() if cls is not Oracle)
-"""The paper's five models; the oracle is our upper bound."""
+"""The learnt models: the paper's five and PETS's probabilistic ensemble; the oracle (our upper bound) is not one."""
 
 
 def model_class(name: str) -> type[DynamicsModel]:

@@ -52,6 +52,9 @@ class DynamicsModel(abc.ABC):
     """
 
     settings: ClassVar[tuple[str, ...]] = ()
+    predicts_from_state: ClassVar[bool] = False
+    """True for a model that predicts only from the simulator's true state (the oracle): it has no `predict`, is
+    told the state before each plan (`observe_state`), and is measured through `imagine`."""
 
     def __init__(
         self,
@@ -97,10 +100,13 @@ class DynamicsModel(abc.ABC):
         check_finite("queries", inputs)
 
     @classmethod
-    def for_task(cls, task: Task, *, backend: str = "mujoco", **kwargs) -> DynamicsModel:
-        """A model of `task`'s dynamics: inputs observation + action, outputs the observation change.
-        `backend` names the simulator, which only the oracle uses."""
+    def for_task(cls, task: Task, **kwargs) -> DynamicsModel:
+        """A model of `task`'s dynamics: inputs observation + action, outputs the observation change."""
         return cls(in_dim=task.obs_dim + task.act_dim, out_dim=task.obs_dim, **kwargs)
+
+    def observe_state(self, physics: np.ndarray) -> None:
+        """The simulator's true state `(S × nstate)` now, before a plan from it; only a model that
+        `predicts_from_state` reads it, learnt models never see it."""
 
     @abc.abstractmethod
     def fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> FitReport:
@@ -110,12 +116,9 @@ class DynamicsModel(abc.ABC):
     def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
         """Predicted observation change for `inputs (S × B × in_dim)`; `variance=False` may skip the variances."""
 
-    def imagine(self, obs: torch.Tensor, actions: torch.Tensor, *, physics: np.ndarray | None = None) -> torch.Tensor:
+    def imagine(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Predicted observations `(S × N × H × obs_dim)` along `actions (S × N × H × act_dim)` from `obs (S × obs_dim)`,
-        propagating the predictive mean; entry t is the observation after the t-th action.
-
-        `physics` is the simulator's true state `(S × nstate)`; learnt models ignore it (the oracle uses it).
-        """
+        propagating the predictive mean; entry t is the observation after the t-th action."""
         n, horizon = actions.shape[1], actions.shape[2]
         state = obs[:, None, :].expand(-1, n, -1)
         predicted = []

@@ -3,7 +3,7 @@
 One set of stacked parameters serves all S seeds × E members: layer l's weights are one tensor `(S·E × in × out)`
 (seed-major: row `s·E + e` is seed s's member e) and the forward pass is one `baddbmm` per layer over that axis.
 `NeuralModel` holds what the NN-based models share (input checks, optional standardisation, the training loop);
-ConcreteDropoutNN (concrete_dropout.py) builds on it too.
+ConcreteDropoutNN (concrete_dropout.py) builds on it too, and ProbabilisticEnsemble (prob_ensemble.py) on `_Ensemble`.
 
 Choices (`ModelConfig` options; the first value named is the authors' Keras code, the default ours, kept bit for
 bit so that stored results reproduce):
@@ -215,9 +215,12 @@ class _StackedMLP(NeuralModel):
     `config.loss_reduction` the MSE's reduction over outputs, `config.output_bias` whether the output layer has
     a bias (without one, `self.biases[-1]` is a constant zero that `parameters()` leaves out)."""
 
+    heads: int = 1
+    """Output blocks of out_dim each: 1 (the mean), or 2 (mean and log-variance: the probabilistic ensemble)."""
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.sizes = layer_sizes(self.in_dim, self.config.hidden, self.out_dim)
+        self.sizes = layer_sizes(self.in_dim, self.config.hidden, self.heads * self.out_dim)
         self.weights, self.biases = self.initial_parameters()
         if not self.config.output_bias:
             self.biases[-1] = torch.zeros_like(self.biases[-1], requires_grad=False)

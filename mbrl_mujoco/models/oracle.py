@@ -1,7 +1,8 @@
 """The oracle: the task's own simulator used as the dynamics model, rolled out from the true physics state.
 
 It is the upper bound of random shooting on a task (MBBL reports the same row as GT-RS): the planner sees exactly
-what will happen. It learns nothing and predicts only through `imagine()`, which is handed the physics state.
+what will happen. It learns nothing and predicts only through `imagine()`, from the physics state the loop tells
+it before each plan (`observe_state`).
 """
 
 from __future__ import annotations
@@ -27,12 +28,16 @@ class Oracle(DynamicsModel):
     would have to guess the hidden state. Rather than guess, it predicts only from the physics state.
     """
 
+    predicts_from_state = True
+
     def __init__(self, *, task: Task, backend: str = "mujoco", **kwargs):
         """`kwargs` as DynamicsModel's; `task` and `backend` name the simulator it rolls out."""
         super().__init__(**kwargs)
         self.task = task
         self.backend = backend
         self.sim = make_sim(task, 1, backend)  # its rollout() leaves its one copy untouched; only rollout is used
+        self.state: np.ndarray | None = None
+        """The true state `(S × nstate)` the next imagined rollouts start from (`observe_state`)."""
 
     @classmethod
     def for_task(cls, task: Task, *, backend: str = "mujoco", **kwargs) -> Oracle:
@@ -47,21 +52,27 @@ class Oracle(DynamicsModel):
     def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
         raise NotImplementedError(
             "the oracle cannot predict from (observation, action) alone, since the observation does not determine "
-            "the physics state; it predicts only through imagine(obs, actions, physics=sim.get_state())"
+            "the physics state; it predicts only through observe_state(sim.get_state()), then imagine(obs, actions)"
         )
 
-    def imagine(self, obs: torch.Tensor, actions: torch.Tensor, *, physics: np.ndarray | None = None) -> torch.Tensor:
-        """Observations `(S × N × H × obs_dim)` along `actions (S × N × H × act_dim)` from the true states
-        `physics (S × nstate)` (the simulator's `get_state()`); `obs (S × obs_dim)` is not needed. Actions are
+    def observe_state(self, physics: np.ndarray) -> None:
+        physics = np.asarray(physics, dtype=np.float64)
+        if physics.ndim != 2 or physics.shape[0] != self.n_seeds:
+            raise ValueError(f"physics must have one row per seed ({self.n_seeds}), got shape {physics.shape}")
+        self.state = physics.copy()
+
+    def imagine(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Observations `(S × N × H × obs_dim)` along `actions (S × N × H × act_dim)` from the true states last
+        observed (`observe_state`, the simulator's `get_state()`); `obs (S × obs_dim)` is not needed. Actions are
         clipped to the box, as the simulator clips them."""
-        if physics is None:
-            raise ValueError("the oracle needs the simulator's true state: imagine(..., physics=sim.get_state())")
+        if self.state is None:
+            raise ValueError("the oracle needs the simulator's true state first: observe_state(sim.get_state())")
         if actions.ndim != 4:
             raise ValueError(f"actions must have shape (S, N, H, {self.task.act_dim}), got {tuple(actions.shape)}")
         n_seeds, n_seq, horizon = actions.shape[:3]
-        physics = np.asarray(physics, dtype=np.float64)
-        if physics.shape[0] != n_seeds:
-            raise ValueError(f"physics must have one row per seed ({n_seeds}), got shape {physics.shape}")
+        physics = self.state
+        if n_seeds != self.n_seeds:
+            raise ValueError(f"actions must have one row per seed ({self.n_seeds}), got shape {tuple(actions.shape)}")
         flat_actions = actions.detach().to("cpu", torch.float64).numpy().reshape(n_seeds * n_seq, horizon, -1)
         flat_states = np.repeat(physics, n_seq, axis=0)  # sequence k of seed s starts from seed s's state
         predicted = self.sim.rollout(flat_states, flat_actions)

@@ -27,12 +27,10 @@ def epsilon(episode: int, config: PlannerConfig) -> float:
 
 def epistemic_variance(model: DynamicsModel, inputs: torch.Tensor) -> torch.Tensor | None:
     """The model's epistemic variance `(S × B × out_dim)` at `inputs (S × B × in_dim)`, or None for a model without
-    one, including one that cannot predict from (observation, action) at all (the oracle raises
-    NotImplementedError: it predicts only from the physics state, and knows it exactly)."""
-    try:
-        return model.predict(inputs, variance=True).epistemic
-    except NotImplementedError:
+    one, including one that predicts only from the physics state (the oracle, which knows it exactly)."""
+    if model.predicts_from_state:
         return None
+    return model.predict(inputs, variance=True).epistemic
 
 
 def information_gain(model: DynamicsModel, obs: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
