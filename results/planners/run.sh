@@ -8,10 +8,10 @@ set -u
 cd "$(git rev-parse --show-toplevel)"
 MBRL=${MBRL:-mbrl-mujoco}
 STORE=results/planners/results.db
-commit() {  # commit STORE (or another path) if it changed
+commit() {  # commit PATH MESSAGE: the store, if it changed
     for _ in 1 2 3 4 5; do
-        git diff --quiet -- "$1" 2>/dev/null && git ls-files --error-unmatch "$1" >/dev/null 2>&1 && return 0
-        git add -- "$1" && git commit -q -m "$2" -- "$1" && return 0
+        git add -- "$1" && git diff --cached --quiet -- "$1" && return 0
+        git commit -q -m "$2" -- "$1" && return 0
         sleep 5  # another commit holds the index
     done
 }
