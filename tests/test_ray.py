@@ -70,14 +70,14 @@ def test_a_local_head_listens_on_loopback_only():
     """The head `bench --executor ray` starts (no --ray-address): no socket of any process it started, nor of this
     driver, listens beyond this machine, where a Ray port would run code for whoever reaches it (and holds the
     cluster's token, where Ray asks for one; Ray before 2.52 asks nothing)."""
-    before = listening([psutil.Process()])
+    me = psutil.Process()
+    before, earlier = listening([me]), set(me.children(recursive=True))  # earlier: e.g. multiprocessing's tracker
     executor = grid.RayExecutor(None, threads=1, num_cpus=1)
     try:
         ray.get(ray.remote(lambda: os.getpid()).remote(), timeout=60)  # a worker up: its sockets count too
         context = ray.get_runtime_context()
-        me = psutil.Process()
         session = os.path.join(context.get_temp_dir(), context.get_session_name())
-        processes = {me, *me.children(recursive=True)} | naming(session)
+        processes = ({me, *me.children(recursive=True)} - earlier) | naming(session)
         sockets = listening(processes) - before
         names = {name for name, *_ in sockets}
         assert {"gcs_server", "raylet"} <= names, f"Ray's servers not found among {sorted(sockets)}"
