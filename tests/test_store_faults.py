@@ -358,3 +358,17 @@ def test_a_flipped_bit_gives_the_same_table_or_a_clear_error(tmp_path):
 def test_every_flipped_bit_gives_the_same_table_or_a_clear_error(tmp_path):
     outcomes = _flips(tmp_path, lambda size: itertools.product(range(size), range(8)))
     print(outcomes)
+
+
+def test_a_recording_on_a_full_disk_exits_non_zero_and_says_it_is_incomplete(tiny_disk, tmp_path, capsys):
+    from mbrl_mujoco.cli import main as cli_main
+
+    record = tiny_disk / "run.rrd"
+    code = cli_main(["run", "--env", "pendulum", "--model", "det_nn", "--profile", "quick", "--episodes", "2",
+                     "--n-seeds", "1", "--set", "planner.n_sequences=20", "--no-progress", "--threads", "1",
+                     "--results", str(tmp_path / "r.db"), "--record", str(record), "--record-episodes", "all"])
+    assert code == 1
+    assert f"the recording {record} is incomplete" in capsys.readouterr().err
+    with ResultsStore(tmp_path / "r.db", readonly=True) as store:  # the store, on another disk, is complete
+        (run,) = store.runs()
+        assert run.status == "done" and store.episode_count(run.id) == 2

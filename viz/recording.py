@@ -29,6 +29,7 @@ instant; the observation series show the state before the step, as the planner s
 from __future__ import annotations
 
 import os
+import shutil
 import uuid
 from dataclasses import dataclass
 from typing import Any
@@ -83,6 +84,26 @@ class _Row:
     planned_return: float
     candidate_predicted: np.ndarray | None  # K × H × obs_dim
     candidate_returns: np.ndarray | None  # K
+
+
+RRD_FOOTER = b"RRF2FOOT"
+"""What a finished rerun recording ends with (before a 4-byte version): rerun's file sink writes it when the
+stream closes, and cannot when the disk filled up (it only logs that, and the run would go on to exit 0)."""
+
+
+class RecordingIncomplete(OSError):
+    """The recording file was not written to its end (a full disk, most likely)."""
+
+
+def check_complete(path: Path) -> None:
+    """Raise RecordingIncomplete unless the closed recording at `path` ends with rerun's footer."""
+    with open(path, "rb") as f:
+        f.seek(max(0, path.stat().st_size - len(RRD_FOOTER) - 4))
+        tail = f.read()
+    if not tail.startswith(RRD_FOOTER):
+        free = shutil.disk_usage(path.parent).free
+        raise RecordingIncomplete(f"the recording {path} is incomplete: rerun could not write it to its end "
+                                  f"({free} bytes free on its disk); the results store is not affected")
 
 
 class RerunRecorder(BaseObserver):
@@ -164,6 +185,7 @@ class RerunRecorder(BaseObserver):
         finally:
             self._rec.disconnect()  # flushes and closes the file
             self._rec = None
+        check_complete(self.path)
 
     # ------------------------------------------------------------ buffering
 
