@@ -208,6 +208,28 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def free_cores(window: float = 0.2) -> int:
+    """Cores not busy now: the machine's idle share over `window` seconds (/proc/stat) times its cores, within this
+    process's cores, at least 1; without /proc, the cores less the 1-minute load average. Threads beyond the free
+    cores only wait for a core, and spinning OpenMP threads then take it from the process that has it."""
+    def idle_and_total() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            ticks = [int(t) for t in f.readline().split()[1:]]
+        return ticks[3] + ticks[4], sum(ticks)  # idle + iowait, everything
+
+    try:
+        idle0, total0 = idle_and_total()
+        time.sleep(window)
+        idle1, total1 = idle_and_total()
+        free = round((os.cpu_count() or 1) * (idle1 - idle0) / max(1, total1 - total0))
+    except (OSError, ValueError, IndexError):
+        try:
+            free = available_cores() - int(os.getloadavg()[0])
+        except (AttributeError, OSError):
+            free = available_cores()
+    return max(1, min(available_cores(), free))
+
+
 def default_workers(n_cells: int, device: str, cores: int | None = None) -> int:
     """Worker processes for a local grid: one per core (the seeds batch inside a cell), one in all on a GPU."""
     cores = cores or available_cores()

@@ -591,3 +591,20 @@ def test_unreachable_ray_address_fails_before_any_work(tmp_path, capsys):
         assert store.runs() == []
     assert cli_main(argv[:-4] + ["--ray-address", "nonsense", "--cell-runner", "test_bench:fake_runner"]) == 2
     assert "is not 'auto', host:port" in capsys.readouterr().err
+
+
+def test_free_cores_are_the_idle_share_within_our_cores(monkeypatch):
+    assert 1 <= grid.free_cores(window=0.05) <= grid.available_cores()
+    samples = iter(["cpu 100 0 0 1000 0 0 0 0 0 0\n", "cpu 150 0 0 1050 0 0 0 0 0 0\n"])  # half idle
+
+    def stat(path, *args, **kwargs):
+        import io
+        return io.StringIO(next(samples))
+
+    monkeypatch.setattr("builtins.open", stat)
+    monkeypatch.setattr(grid.os, "cpu_count", lambda: 8)
+    monkeypatch.setattr(grid, "available_cores", lambda: 6)
+    assert grid.free_cores(window=0) == 4  # 8 cores × half idle, within our 6
+    monkeypatch.setattr("builtins.open", lambda *a, **k: (_ for _ in ()).throw(OSError("no /proc")))
+    monkeypatch.setattr(grid.os, "getloadavg", lambda: (5.5, 0, 0))
+    assert grid.free_cores(window=0) == 1  # without /proc: 6 cores less a load of 5.5, at least 1

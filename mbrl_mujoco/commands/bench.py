@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="local executor: worker processes (default: one per core, one on a GPU); "
                              "0 runs the cells in this process, for debugging")
     parser.add_argument("--threads", type=positive_int, default=None,
-                        help="torch threads per cell (default: cores / workers locally, 1 per Ray task)")
+                        help="torch threads per cell (default: the cores not already busy / workers locally, 1 per Ray task)")
     parser.add_argument("--ray-address", default=None, metavar="ADDR",
                         help="join this Ray cluster ('auto' or host:port); default: start a local head on 127.0.0.1")
     parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
@@ -138,10 +138,10 @@ def main(args: argparse.Namespace) -> int:
                 print(f"mbrl-mujoco bench: error: {err}", file=sys.stderr)
                 return 2
         elif args.workers == 0:
-            executor = grid.InlineExecutor(args.threads or grid.available_cores())
+            executor = grid.InlineExecutor(args.threads or grid.free_cores())
         else:
             workers = args.workers or grid.default_workers(len(cells), cells[0].device)
-            threads = args.threads or max(1, grid.available_cores() // workers)
+            threads = args.threads or max(1, grid.free_cores() // workers)
             executor = grid.LocalExecutor(workers, threads)
         try:
             outcomes = grid.run_grid(store, cells, executor, runner=runner, force=args.force,

@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a setting, e.g. planner.n_sequences=100, model.hidden=64,64, task_options.height_mode=mbbl "
         "(repeatable; `mbrl-mujoco models --keys` lists the keys)",
     )
-    parser.add_argument("--threads", type=positive_int, help="torch CPU threads (default: torch's own choice)")
+    parser.add_argument("--threads", type=positive_int,
+                        help="torch CPU threads (default: the cores not already busy, from the load average)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_record_arguments(parser)
     parser.set_defaults(run_parser=parser)
@@ -109,10 +110,11 @@ def main(args: argparse.Namespace) -> int:
     recorder = record_observer(args, config)
     progress = None if args.no_progress else ProgressBar(config)
     store = None if args.no_store else _open_store(args)
-    if args.threads is not None:
-        import torch
+    import torch
 
-        torch.set_num_threads(args.threads)
+    from mbrl_mujoco.grid import free_cores
+
+    torch.set_num_threads(args.threads or free_cores())
 
     from mbrl_mujoco.loop import run_cell
     from mbrl_mujoco.results import StoreWriter
