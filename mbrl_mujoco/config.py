@@ -35,6 +35,9 @@ deterministic ensemble's, the same networks with a variance head, so that the tw
 PROFILES = ("paper", "quick")
 NN_MODELS = (*next(iter(PAPER_HIDDEN.values())), *PAPER_HIDDEN_AS)
 """The NN-based models: the rows of Table 4, then those that borrow a row's widths."""
+PROFILED_MODELS = (*NN_MODELS, "gp", "oracle")
+"""The models the profiles size (widths, members, MC passes, the GP's mode, epochs): the built-in ones. Any other
+model, a plugin, gets `ModelConfig`'s defaults under every profile; it reads only the fields it names in `settings`."""
 
 
 def paper_hidden(env: str, model: str) -> tuple[int, ...]:
@@ -297,14 +300,14 @@ QUICK_MEMBERS = 3
 
 def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int, int | None]:
     """DESIGN §2 exactly: Table 4 widths, E = 5, T = 20, N = 500, H = 20, ε = 0.01, 50 IG candidates, Table 2
-    episodes, the faithful (unfitted) GP, no standardisation."""
+    episodes, the faithful (unfitted) GP, no standardisation; a plugin model gets ModelConfig's defaults."""
     model_cfg = ModelConfig(
         name=model,
         hidden=paper_hidden(env, model),
         members=ENSEMBLE_MEMBERS.get(model, 1),
         mc_samples=20,
         gp_mode="faithful",
-    )
+    ) if model in PROFILED_MODELS else ModelConfig(name=model)
     return model_cfg, PlannerConfig(), task_episodes, None
 
 
@@ -319,7 +322,7 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
     - training up to 30 → 15 epochs per episode (patience, batch, lr, validation split unchanged).
 
     ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and the procedure itself
-    are unchanged.
+    are unchanged. A plugin model gets ModelConfig's defaults (the planner's sizes and the episodes as above).
     """
     episodes, n_sequences, horizon, steps = QUICK_PLAN[env]
     layers = 2 if model in NN_MODELS else 0
@@ -330,7 +333,7 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
         mc_samples=QUICK_MC_SAMPLES,
         gp_mode="faithful",
         train=TrainConfig(max_epochs=QUICK_MAX_EPOCHS),
-    )
+    ) if model in PROFILED_MODELS else ModelConfig(name=model)
     planner = PlannerConfig(n_sequences=n_sequences, horizon=horizon)
     return model_cfg, planner, min(episodes, task_episodes), steps
 
@@ -604,13 +607,12 @@ def resolve_config(
     `variant`'s settings, then the `--set` overrides. Task options equal to the task's own default are dropped, so
     that a configuration has one form. Every invalid input raises ValueError naming what was wrong and what is
     allowed."""
-    from mbrl_mujoco.models import MODEL_NAMES, model_class
+    from mbrl_mujoco.models import model_class
     from mbrl_mujoco.sim import BACKENDS
     from mbrl_mujoco.tasks import get_task
 
     task = get_task(env)  # raises, listing the valid tasks
-    if model not in MODEL_NAMES:
-        model_class(model)  # raises, listing the valid models
+    model_class(model)  # raises, listing the valid models, or naming the plugin that cannot be loaded
     if profile not in _PROFILE_BUILDERS:
         raise ValueError(f"unknown profile {profile!r}; valid profiles: {', '.join(PROFILES)}")
     if backend not in BACKENDS:

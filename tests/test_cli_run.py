@@ -55,7 +55,7 @@ def run(argv, capsys):
     "argv, message",
     [
         (["--env", "pendulumm", "--model", "det_nn"], "invalid choice: 'pendulumm' (choose from 'pendulum'"),
-        (["--env", "pendulum", "--model", "mlp"], "invalid choice: 'mlp' (choose from 'det_nn', 'det_ensemble'"),
+        (["--env", "pendulum", "--model", "mlp"], "unknown model 'mlp'; valid models: det_nn, det_ensemble"),
         (["--env", "pendulum", "--model", "det_nn", "--n-seeds", "0"], "--n-seeds: expected a positive integer, got 0"),
         (["--env", "pendulum", "--model", "det_nn", "--episodes", "-1"], "--episodes: expected a positive integer, got -1"),
         (["--env", "pendulum", "--model", "det_nn", "--seeds", "0,x"], "--seeds: expected comma-separated"),

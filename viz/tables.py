@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from mbrl_mujoco.config import VARIANTS
-from mbrl_mujoco.models import LEARNT_MODELS
+from mbrl_mujoco.models import LEARNT_MODELS, model_label as class_label
 from mbrl_mujoco.results import SAMPLE_EFFICIENCY_FRACTION, CellSummary
 
 FORMATS = ("markdown", "latex", "csv", "json")
@@ -60,7 +60,8 @@ STATISTIC = (
 
 
 def model_label(name: str) -> str:
-    return MODEL_LABELS.get(name, name)
+    """The model's label: this table's for a built-in, else the one its class carries (a plugin's `label`)."""
+    return MODEL_LABELS.get(name) or class_label(name)
 
 
 Row = tuple[str, str]

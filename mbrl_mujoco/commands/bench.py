@@ -22,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--envs", default="all", metavar="LIST|all",
                         help="comma-separated tasks, or 'all' (default: all six)")
     parser.add_argument("--models", default="all", metavar="LIST|all",
-                        help="comma-separated models, or 'all' (default: the five models and the oracle)")
+                        help="comma-separated models (built-in, plugin or module:Class), or 'all' (default: every built-in "
+                        "model, the oracle included)")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument("--n-seeds", type=positive_int, default=5, help="seeds 0 … N−1 per cell, run in lockstep (default: 5)")
     seeds.add_argument("--seeds", type=seed_list, default=None, metavar="LIST",
@@ -52,8 +53,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cell-runner", default=None, help=argparse.SUPPRESS)
 
 
-def parse_names(text: str, valid: Sequence[str], what: str) -> list[str]:
-    """'a,b' → ['a', 'b'] checked against `valid` ('all' → every valid name); ValueError names the valid ones."""
+def parse_names(text: str, valid: Sequence[str], what: str, *, other: Callable[[str], object] | None = None
+                ) -> list[str]:
+    """'a,b' → ['a', 'b'] checked against `valid` ('all' → every valid name); ValueError names the valid ones.
+    `other`, where given, checks each name outside `valid` instead (a plugin, a `module:Class`), raising ValueError
+    for a bad one."""
     text = text.strip()
     if text == "all":
         return list(valid)
@@ -62,6 +66,10 @@ def parse_names(text: str, valid: Sequence[str], what: str) -> list[str]:
         raise ValueError(f"the list of {what}s is empty; give names separated by commas or 'all' "
                          f"(valid {what}s: {', '.join(valid)})")
     unknown = [name for name in names if name not in valid]
+    if other is not None:
+        for name in unknown:
+            other(name)
+        return names
     if unknown:
         raise ValueError(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
                          f"valid {what}s: {', '.join(valid)}")
@@ -103,14 +111,14 @@ def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Call
 def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco import grid
     from mbrl_mujoco.config import parse_set, uses_setting
-    from mbrl_mujoco.models import MODEL_NAMES
+    from mbrl_mujoco.models import MODEL_NAMES, model_class
     from mbrl_mujoco.results import ResultsStore, StoreError
     from mbrl_mujoco.tasks import TASK_NAMES
 
     # Everything that can be wrong with the request is checked here, before any cell starts.
     try:
         envs = parse_names(args.envs, TASK_NAMES, "task")
-        models = parse_names(args.models, MODEL_NAMES, "model")
+        models = parse_names(args.models, MODEL_NAMES, "model", other=model_class)
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
         overrides = with_planner(parse_set(args.overrides), args.planner)

@@ -11,7 +11,7 @@ import numpy as np
 from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
 from mbrl_mujoco.config import DEVICES, PROFILES, VARIANTS, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
-from mbrl_mujoco.models import MODEL_NAMES
+from mbrl_mujoco.models import ENTRY_POINTS, MODEL_NAMES
 from mbrl_mujoco.sim import BACKENDS
 from mbrl_mujoco.tasks import TASK_NAMES
 from mbrl_mujoco.viz.record_options import add_record_arguments, record_observer
@@ -21,7 +21,9 @@ HELP = "Run one cell (task × model × seeds) of the benchmark and store every e
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", required=True, choices=TASK_NAMES, metavar="ENV", help=f"task: {', '.join(TASK_NAMES)}")
-    parser.add_argument("--model", required=True, choices=MODEL_NAMES, metavar="MODEL", help=f"model: {', '.join(MODEL_NAMES)}")
+    parser.add_argument("--model", required=True, metavar="MODEL",
+                        help=f"model: {', '.join(MODEL_NAMES)}, an installed plugin ({ENTRY_POINTS} entry point) "
+                        "or module:Class")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=seed_list, help="comma-separated seeds, e.g. 0,1,2,3,4")
     seeds.add_argument("--n-seeds", type=positive_int, default=5, help="seeds 0 … N−1 (default 5)")

@@ -52,9 +52,16 @@ class DynamicsModel(abc.ABC):
     """
 
     settings: ClassVar[tuple[str, ...]] = ()
+    label: ClassVar[str] = "DynamicsModel"
+    """The model's name in tables and plots; a class that sets none is labelled by its class name."""
     predicts_from_state: ClassVar[bool] = False
     """True for a model that predicts only from the simulator's true state (the oracle): it has no `predict`, is
     told the state before each plan (`observe_state`), and is measured through `imagine`."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "label" not in vars(cls):
+            cls.label = cls.__name__
 
     def __init__(
         self,

@@ -8,12 +8,12 @@ oracle reads, so a planner treats the oracle as any other model.
 from __future__ import annotations
 
 import abc
-from importlib import import_module, metadata
 from typing import ClassVar, Sequence
 
 import numpy as np
 import torch
 
+from mbrl_mujoco import plugins
 from mbrl_mujoco.config import PlannerConfig
 from mbrl_mujoco.events import Plan
 from mbrl_mujoco.models.base import DynamicsModel
@@ -111,25 +111,11 @@ BUILT_IN = {
 """The planners of this package, by name: random shooting (the paper's) first."""
 
 
-def _plugins() -> dict[str, str]:
-    return {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINTS)}
-
-
 def planner_names() -> tuple[str, ...]:
     """Every registered planner: the built-in ones, then the installed plugins (read now, not at import)."""
-    return tuple(dict.fromkeys([*BUILT_IN, *_plugins()]))
+    return plugins.names(BUILT_IN, ENTRY_POINTS)
 
 
 def planner_class(name: str) -> type[Planner]:
     """The planner class registered as `name`, or `module:Class` itself; ValueError naming the valid ones."""
-    target = BUILT_IN.get(name) or _plugins().get(name) or (name if ":" in name else None)
-    if target is None:
-        raise ValueError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}, or module:Class")
-    module, _, attr = target.partition(":")
-    try:
-        cls = getattr(import_module(module), attr)
-    except (ImportError, AttributeError) as err:
-        raise ValueError(f"planner {name!r} ({target}) cannot be loaded: {err}") from None
-    if not (isinstance(cls, type) and issubclass(cls, Planner)):
-        raise ValueError(f"planner {name!r} ({target}) is not a subclass of mbrl_mujoco.planning.Planner")
-    return cls
+    return plugins.load(name, built_in=BUILT_IN, group=ENTRY_POINTS, base=Planner, what="planner")
