@@ -81,3 +81,22 @@ def test_observation_equals_the_named_quantities(name):
         expected = np.concatenate([np.atleast_1d(np.asarray(v, dtype=float)) for v in BY_NAME[name](physics)])
         assert ours.shape == (task.obs_dim,)
         np.testing.assert_allclose(ours, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_the_checkout_imports_its_tasks_and_viz_without_an_editable_install(tmp_path):
+    """Run from the checkout after a plain `pip install .`, the checkout's mbrl_mujoco shadows the installed one:
+    its tasks/ and viz/ (installed as mbrl_mujoco.tasks and .viz) must still be found (the editable finder, which
+    maps them for a development install, is removed here)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    code = ("import sys; sys.meta_path[:] = [f for f in sys.meta_path if '__editable__' not in "
+            "getattr(f, '__module__', type(f).__module__)]; "
+            f"sys.path.insert(0, {str(root)!r}); "
+            "import mbrl_mujoco.tasks, mbrl_mujoco.viz.tables; "
+            "print(mbrl_mujoco.tasks.__file__, mbrl_mujoco.tasks.TASK_NAMES[0])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == [str(root / "tasks" / "__init__.py"), "pendulum"]
