@@ -291,7 +291,9 @@ def test_models_command_lists_settings_per_profile(capsys):
     ensemble = next(r for r in rows if r["model"]["name"] == "det_ensemble")
     assert ensemble["model"]["members"] == 5 and ensemble["model"]["hidden"] == [32, 32] and ensemble["episodes"] == 50
     assert main(["models", "--keys"]) == 0
-    assert "planner.n_sequences" in capsys.readouterr().out.split()
+    out = capsys.readouterr().out
+    assert "planner.n_sequences" in out.split() and "model.init  (he_normal | glorot_uniform)" in out
+    assert "  hopper (gymnasium): height_mode=relative, variant=gymnasium" in out.splitlines()
 
 
 def test_the_authors_choices_are_the_defaults_and_ours_is_one_flag():

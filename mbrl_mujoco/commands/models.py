@@ -48,9 +48,25 @@ def _row(config: RunConfig) -> dict[str, str]:
     }
 
 
+def keys() -> list[str]:
+    """The `--set` keys, a string option's values beside it (the authors' first), then each task's own options
+    (`task_options.<name>`) with their defaults, per variant."""
+    from mbrl_mujoco.config import CHOICES, _task_option_defaults
+    from mbrl_mujoco.tasks import task_variants
+
+    lines = [f"{key}  ({' | '.join(CHOICES[key])})" if key in CHOICES else key for key in override_keys()]
+    lines += ["", "task_options.<name> per task and variant (the class's defaults; both profiles take the paper "
+              "variant and the authors' task options, config.AUTHORS_TASK_OPTIONS):"]
+    for env in TASK_NAMES:
+        for variant in task_variants(env):
+            options = {**_task_option_defaults(env, variant), "variant": variant}
+            lines.append(f"  {env} ({variant}): " + ", ".join(f"{k}={v}" for k, v in options.items()))
+    return lines
+
+
 def main(args: argparse.Namespace) -> int:
     if args.keys:
-        print("\n".join(override_keys()))
+        print("\n".join(keys()))
         return 0
     profiles = PROFILES if args.profile == "all" else (args.profile,)
     envs = TASK_NAMES if args.env == "all" else (args.env,)
