@@ -293,7 +293,7 @@ def test_models_command_lists_settings_per_profile(capsys):
     assert main(["models", "--keys"]) == 0
     out = capsys.readouterr().out
     assert "planner.n_sequences" in out.split() and "model.init  (he_normal | glorot_uniform)" in out
-    assert "  hopper (gymnasium): height_mode=relative, variant=gymnasium" in out.splitlines()
+    assert "  hopper (gymnasium): variant=gymnasium, height_mode=relative" in out.splitlines()
 
 
 def test_the_authors_choices_are_the_defaults_and_ours_is_one_flag():
