@@ -277,12 +277,12 @@ def test_paper_sizes_build():
 # --- the Bayesian losses and concrete dropout's fast path, against their formulas --------------------------------
 
 
-def _perturbed(model, seed=3):
-    """`model` with every trainable tensor moved by N(0, 0.1²), so that penalties are not zero."""
+def _perturbed(model, seed=3, scale=0.1):
+    """`model` with every trainable tensor moved by N(0, scale²), so that penalties are not zero."""
     g = torch.Generator().manual_seed(seed)
     with torch.no_grad():
         for p in model.parameters():
-            p.add_(0.1 * torch.randn(p.shape, generator=g, dtype=p.dtype))
+            p.add_(scale * torch.randn(p.shape, generator=g, dtype=p.dtype))
     return model
 
 

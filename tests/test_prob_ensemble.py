@@ -13,6 +13,7 @@ import torch
 from mbrl_mujoco.config import ModelConfig, TrainConfig, resolve_config
 from mbrl_mujoco.models import model_class
 from mbrl_mujoco.planning.exploration import information_gain
+from test_models_nn import _perturbed as perturbed
 
 F64 = torch.float64
 NAME = "prob_ensemble"
@@ -96,11 +97,7 @@ def test_log_variance_stays_within_the_learnt_bounds(heteroscedastic):
 
 def _perturbed(model, seed=3):
     """`model` with every trainable tensor moved by N(0, 0.3²), bounds included, so that no term is trivial."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(0.3 * torch.randn(p.shape, generator=g, dtype=p.dtype))
-    return model
+    return perturbed(model, seed, scale=0.3)
 
 
 def _member_by_hand(model, k, x):
