@@ -43,7 +43,12 @@ model, a plugin, gets `ModelConfig`'s defaults under every profile; it reads onl
 def paper_hidden(env: str, model: str) -> tuple[int, ...]:
     """The hidden widths of `model` on `env` in the paper profile (Table 4, or the row it borrows); () for a model
     without hidden layers."""
-    layers, width = PAPER_HIDDEN[env].get(PAPER_HIDDEN_AS.get(model, model), (0, 0))
+    if env not in PAPER_HIDDEN:  # a plugin task: its own width for every NN model
+        from mbrl_mujoco.tasks import task_class
+
+        layers, width = task_class(env).model_width if model in NN_MODELS else (0, 0)
+    else:
+        layers, width = PAPER_HIDDEN[env].get(PAPER_HIDDEN_AS.get(model, model), (0, 0))
     return (width,) * layers
 
 
@@ -291,6 +296,8 @@ QUICK_PLAN: dict[str, tuple[int, int, int, int | None]] = {
     "hopper": (4, 40, 10, 150),
     "half_cheetah": (4, 40, 10, 150),
 }
+QUICK_PLAN_OTHER = (5, 60, 15, None)
+"""The quick plan of a task from outside the package (a plugin): the pendulum's."""
 QUICK_WIDTH = 64
 """Hidden width of every NN-based model in the quick profile (two layers)."""
 QUICK_MC_SAMPLES = 5
@@ -324,7 +331,7 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
     ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and the procedure itself
     are unchanged. A plugin model gets ModelConfig's defaults (the planner's sizes and the episodes as above).
     """
-    episodes, n_sequences, horizon, steps = QUICK_PLAN[env]
+    episodes, n_sequences, horizon, steps = QUICK_PLAN.get(env, QUICK_PLAN_OTHER)
     layers = 2 if model in NN_MODELS else 0
     model_cfg = ModelConfig(
         name=model,

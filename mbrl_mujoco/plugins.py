@@ -7,7 +7,7 @@ when asked, never at import, and a plugin that cannot be loaded costs only itsel
 from __future__ import annotations
 
 from importlib import import_module, metadata
-from typing import Mapping
+from typing import Mapping, Sequence
 
 
 def entry_points(group: str) -> dict[str, str]:
@@ -20,14 +20,16 @@ def names(built_in: Mapping[str, object], group: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys([*built_in, *entry_points(group)]))
 
 
-def load(name: str, *, built_in: Mapping[str, type | str], group: str, base: type, what: str) -> type:
+def load(name: str, *, built_in: Mapping[str, type | str], group: str, base: type, what: str,
+         listed: Sequence[str] = ()) -> type:
     """The class registered as `name` (a class, or "module:Class", in `built_in`; else an entry point of `group`),
     or `module:Class` itself, a subclass of `base` (named by its package, where users import it from); ValueError
-    naming what is valid, or the plugin that failed."""
+    naming what is valid (`listed` beside the built-in names, for a registry kept elsewhere), or the plugin that
+    failed."""
     target = built_in.get(name) or entry_points(group).get(name) or (name if ":" in name else None)
     if target is None:
-        raise ValueError(f"unknown {what} {name!r}; valid {what}s: {', '.join(names(built_in, group))}, "
-                         "or module:Class")
+        valid = dict.fromkeys([*listed, *names(built_in, group)])
+        raise ValueError(f"unknown {what} {name!r}; valid {what}s: {', '.join(valid)}, or module:Class")
     if isinstance(target, type):
         return target
     module, _, attr = target.partition(":")

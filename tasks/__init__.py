@@ -24,10 +24,28 @@ TASK_NAMES = tuple(_REGISTRY)
 DEFAULT_VARIANT = "gymnasium"
 
 
+ENTRY_POINTS = "mbrl_mujoco.tasks"
+"""The entry-point group through which a package adds its own tasks (name = "module:Class"; one variant each)."""
+
+
+def task_names() -> tuple[str, ...]:
+    """Every registered task: the built-in ones (TASK_NAMES), then the installed plugins (read now)."""
+    from mbrl_mujoco import plugins
+
+    return plugins.names(_REGISTRY, ENTRY_POINTS)
+
+
+def _plugin(name: str) -> type[Task]:
+    """A task from outside the package: an entry point of ENTRY_POINTS or `module:Class`."""
+    from mbrl_mujoco import plugins
+
+    return plugins.load(name, built_in={}, group=ENTRY_POINTS, base=Task, what="task", listed=TASK_NAMES)
+
+
 def task_variants(name: str) -> tuple[str, ...]:
-    """The variants of the task `name` (one of TASK_NAMES)."""
+    """The variants of the task `name` (a built-in one; a plugin task has one, its class's `variant`)."""
     if name not in _REGISTRY:
-        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASK_NAMES)}")
+        return (_plugin(name).variant,)
     return tuple(_REGISTRY[name])
 
 
@@ -39,6 +57,11 @@ def all_variants() -> list[tuple[str, str]]:
 def task_class(name: str, variant: str = DEFAULT_VARIANT) -> type[Task]:
     """The class of the task called `name` (one of TASK_NAMES) in `variant`, imported but not built: its class
     variables (horizon, gym_id, ...) without loading the model."""
+    if name not in _REGISTRY:
+        cls = _plugin(name)
+        if variant not in (cls.variant, DEFAULT_VARIANT):
+            raise ValueError(f"unknown variant {variant!r} of task {name!r}; valid variants: {cls.variant}")
+        return cls
     variants = task_variants(name)
     if variant not in variants:
         raise ValueError(f"unknown variant {variant!r} of task {name!r}; valid variants: {', '.join(variants)}")
@@ -52,5 +75,5 @@ def get_task(name: str, variant: str = DEFAULT_VARIANT, **options) -> Task:
     return task_class(name, variant)(**options)
 
 
-__all__ = ["DEFAULT_VARIANT", "TASK_NAMES", "ObsLayout", "Task", "all_variants", "get_task", "task_class",
-           "task_variants"]
+__all__ = ["DEFAULT_VARIANT", "ENTRY_POINTS", "TASK_NAMES", "ObsLayout", "Task", "all_variants", "get_task",
+           "task_class", "task_names", "task_variants"]

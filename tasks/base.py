@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import abc
+import inspect
 from dataclasses import dataclass, field
 from functools import cached_property
-from importlib import resources
+from pathlib import Path
 from typing import Callable, ClassVar
 
 import mujoco
@@ -61,12 +62,17 @@ class Task(abc.ABC):
     """Bullet's linear and angular damping of every link on the PyBullet backend: 0 for models whose MuJoCo
     physics has none; Bullet's default 0.04 for a paper variant whose MuJoCo model reproduces that damping (which
     pybullet-gym left on)."""
+    model_width: ClassVar[tuple[int, int]] = (2, 200)
+    """(layers, width) of every NN model on this task in the paper profile, for a task outside the paper's Table 4
+    (a plugin); the paper's tasks take theirs from `config.PAPER_HIDDEN`."""
     post_step: ClassVar[Callable[[np.ndarray, np.ndarray, float], None] | None] = None
     """Optional in-place correction of (qpos, qvel) after each control step, given dt (the pendulum's speed clip)."""
 
     @cached_property
     def model(self) -> mujoco.MjModel:
-        return mujoco.MjModel.from_xml_path(str(resources.files("mbrl_mujoco.tasks") / self.xml_file))
+        """The MJCF `xml_file`, beside the module of the class that names it (a plugin task's beside its own code)."""
+        owner = next(cls for cls in type(self).__mro__ if "xml_file" in vars(cls))
+        return mujoco.MjModel.from_xml_path(str(Path(inspect.getfile(owner)).with_name(self.xml_file)))
 
     @cached_property
     def obs(self) -> ObsLayout:

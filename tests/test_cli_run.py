@@ -54,7 +54,7 @@ def run(argv, capsys):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--env", "pendulumm", "--model", "det_nn"], "invalid choice: 'pendulumm' (choose from 'pendulum'"),
+        (["--env", "pendulumm", "--model", "det_nn"], "unknown task 'pendulumm'; valid tasks: pendulum, inverted_pendulum"),
         (["--env", "pendulum", "--model", "mlp"], "unknown model 'mlp'; valid models: det_nn, det_ensemble"),
         (["--env", "pendulum", "--model", "det_nn", "--n-seeds", "0"], "--n-seeds: expected a positive integer, got 0"),
         (["--env", "pendulum", "--model", "det_nn", "--episodes", "-1"], "--episodes: expected a positive integer, got -1"),

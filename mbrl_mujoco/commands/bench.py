@@ -113,11 +113,11 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.config import parse_set, uses_setting
     from mbrl_mujoco.models import MODEL_NAMES, model_class
     from mbrl_mujoco.results import ResultsStore, StoreError
-    from mbrl_mujoco.tasks import TASK_NAMES
+    from mbrl_mujoco.tasks import TASK_NAMES, task_class
 
     # Everything that can be wrong with the request is checked here, before any cell starts.
     try:
-        envs = parse_names(args.envs, TASK_NAMES, "task")
+        envs = parse_names(args.envs, TASK_NAMES, "task", other=task_class)
         models = parse_names(args.models, MODEL_NAMES, "model", other=model_class)
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")

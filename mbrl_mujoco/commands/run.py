@@ -20,7 +20,8 @@ HELP = "Run one cell (task × model × seeds) of the benchmark and store every e
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", required=True, choices=TASK_NAMES, metavar="ENV", help=f"task: {', '.join(TASK_NAMES)}")
+    parser.add_argument("--env", required=True, metavar="ENV",
+                        help=f"task: {', '.join(TASK_NAMES)}, an installed plugin's name or module:Class")
     parser.add_argument("--model", required=True, metavar="MODEL",
                         help=f"model: {', '.join(MODEL_NAMES)}, an installed plugin ({ENTRY_POINTS} entry point) "
                         "or module:Class")
