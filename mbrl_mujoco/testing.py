@@ -43,15 +43,13 @@ def build(name: str, seeds=SEEDS, *, env: str = "pendulum") -> tuple[DynamicsMod
 def data(model: DynamicsModel, seeds=SEEDS, rows: int = ROWS) -> tuple[torch.Tensor, torch.Tensor]:
     """Inputs and smooth targets `(S × rows × dim)`, seed k's drawn from its own stream (so alone or beside others
     it gets the same data)."""
+    weights = np.random.default_rng(7).normal(size=(model.in_dim, model.out_dim))
     xs, ys = [], []
     for seed in seeds:
         rng = np.random.default_rng(1000 + seed)
-        x = rng.uniform(-1, 1, (rows, model.in_dim))
-        weights = np.random.default_rng(7).normal(size=(model.in_dim, model.out_dim))
-        xs.append(x)
-        ys.append(0.1 * np.sin(x @ weights) + 0.01 * rng.normal(size=(rows, model.out_dim)))
-    as_tensor = lambda a: torch.as_tensor(np.stack(a), dtype=model.dtype)  # noqa: E731
-    return as_tensor(xs), as_tensor(ys)
+        xs.append(rng.uniform(-1, 1, (rows, model.in_dim)))
+        ys.append(0.1 * np.sin(xs[-1] @ weights) + 0.01 * rng.normal(size=(rows, model.out_dim)))
+    return tuple(torch.as_tensor(np.stack(a), dtype=model.dtype) for a in (xs, ys))
 
 
 def _check_report(report: FitReport, n_seeds: int, what: str) -> None:

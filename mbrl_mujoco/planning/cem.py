@@ -92,16 +92,14 @@ class CEM(Planner):
             mean = alpha * mean + (1 - alpha) * scored[0].mean(dim=1)
             var = alpha * var + (1 - alpha) * scored[0].var(dim=1, correction=0)
         pooled = [torch.cat(parts, dim=1) for parts in zip(*seen)]
+        k = self.config.n_runners_up
         if self.config.cem_plan == "mean":
             chosen = mean[:, None]
-            chosen_predicted = self.model.imagine(obs, chosen)
-            pooled = [torch.cat([chosen, pooled[0]], dim=1), torch.cat([chosen_predicted, pooled[1]], dim=1),
-                      torch.cat([score(self.task, obs, chosen, chosen_predicted), pooled[2]], dim=1)]
-            order = torch.cat([torch.zeros_like(pooled[2][:, :1], dtype=torch.long),
-                               1 + pooled[2][:, 1:].argsort(dim=1, descending=True)], dim=1)
+            predicted = self.model.imagine(obs, chosen)
+            executed = (chosen, predicted, score(self.task, obs, chosen, predicted))
+            plan = [torch.cat(pair, dim=1) for pair in zip(executed, best(k, *pooled))]
+            self.last = mean
         else:
-            order = pooled[2].argsort(dim=1, descending=True)
-        order = order[:, : self.config.n_runners_up + 1]
-        plan = [torch.take_along_dim(x, order.reshape(*order.shape, *[1] * (x.dim() - 2)), dim=1) for x in pooled]
-        self.last = mean if self.config.cem_plan == "mean" else plan[0][:, 0]
+            plan = best(k + 1, *pooled)
+            self.last = plan[0][:, 0]
         return self.plan_of(obs, *plan, uncertainty=uncertainty)
