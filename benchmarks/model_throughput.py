@@ -28,7 +28,8 @@ from dataclasses import replace
 import torch
 
 from benchmarks._common import peak_memory_mib, print_table, timing
-from mbrl_mujoco.config import ModelConfig, TrainConfig, paper_hidden
+from mbrl_mujoco.config import ModelConfig, TrainConfig
+from mbrl_mujoco.profiles import paper_hidden
 from mbrl_mujoco.models import LEARNT_MODELS, model_class
 from mbrl_mujoco.models.concrete_dropout import ConcreteDropoutNN
 from mbrl_mujoco.tasks import TASK_NAMES, get_task

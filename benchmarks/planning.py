@@ -33,7 +33,8 @@ import numpy as np
 import torch
 
 from benchmarks._common import Timing, matmul_gflops, peak_memory_mib, print_table, timing
-from mbrl_mujoco.config import CHOICES, resolve_config
+from mbrl_mujoco.config import CHOICES
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.loop import ReplayBuffer, build_model
 from mbrl_mujoco.models import MODEL_NAMES
 from mbrl_mujoco.planning import planner_class

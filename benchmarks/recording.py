@@ -82,7 +82,7 @@ def first_recording_seconds(folder: Path) -> float:
 
 
 def loop_table(args, folder: Path) -> None:
-    from mbrl_mujoco.config import resolve_config
+    from mbrl_mujoco.profiles import resolve_config
     from mbrl_mujoco.loop import run_cell
 
     config = resolve_config(args.task, args.model, profile="quick", seeds=list(range(5)), episodes=args.episodes)

@@ -1,7 +1,7 @@
 """Statistics across tasks, after Agarwal et al. 2021, "Deep RL at the Edge of the Statistical Precipice" (what the
 `rliable` package implements), written with numpy and scipy.
 
-Input is `mbrl_mujoco.results.summarize`'s list of CellSummary of one (profile, backend) group. Every function here
+Input is `mbrl_mujoco.statistics.summarize`'s list of CellSummary of one (profile, backend) group. Every function here
 is pure: the same cells give the same numbers (the bootstrap draws from a fixed seed, afresh for every statistic, so
 a row's interval does not depend on which other rows there are).
 
@@ -29,7 +29,7 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.stats import trim_mean
 
-from mbrl_mujoco.results import CellSummary
+from mbrl_mujoco.statistics import CellSummary
 
 Row = tuple[str, str]
 """(model, variant), as `CellSummary.row`."""

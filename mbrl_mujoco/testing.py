@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mbrl_mujoco.config import resolve_config
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.models import DynamicsModel, FitReport, Prediction
 
 SEEDS = (0, 1, 2)

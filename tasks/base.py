@@ -64,7 +64,7 @@ class Task(abc.ABC):
     pybullet-gym left on)."""
     model_width: ClassVar[tuple[int, int]] = (2, 200)
     """(layers, width) of every NN model on this task in the paper profile, for a task outside the paper's Table 4
-    (a plugin); the paper's tasks take theirs from `config.PAPER_HIDDEN`."""
+    (a plugin); the paper's tasks take theirs from the NN classes' `paper_hidden` (Table 4)."""
     post_step: ClassVar[Callable[[np.ndarray, np.ndarray, float], None] | None] = None
     """Optional in-place correction of (qpos, qvel) after each control step, given dt (the pendulum's speed clip)."""
 

@@ -15,7 +15,8 @@ from scipy.stats import mannwhitneyu
 from mbrl_mujoco import aggregate
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import ResultsStore, summarize
+from mbrl_mujoco.results import ResultsStore
+from mbrl_mujoco.statistics import summarize
 
 SEEDS = [0, 1, 2]
 # (env, model) -> returns (seed × episode). Episode 0 is random: -100 everywhere, so random_return = -100.

@@ -142,7 +142,7 @@ def test_changed_configuration_is_a_new_run(tmp_path, monkeypatch):
 def test_two_variants_are_two_rows_a_rerun_skips_both_and_force_redoes_one(tmp_path, capsys):
     import json
 
-    from mbrl_mujoco.results import summarize
+    from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.viz import plots
 
     db = tmp_path / "r.db"
@@ -175,7 +175,7 @@ def test_two_variants_are_two_rows_a_rerun_skips_both_and_force_redoes_one(tmp_p
 
 def test_seeds_run_separately_pool_into_the_lockstep_table(tmp_path):
     """`--seeds` runs a few seeds of a cell at a time; the summary pools them into what one lockstep run gives."""
-    from mbrl_mujoco.results import summarize
+    from mbrl_mujoco.statistics import summarize
 
     def bench(db, *seeds):
         argv = bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", envs="pendulum",
@@ -305,7 +305,7 @@ def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
 
 
 def _table_text(db: Path, fmt: str = "markdown") -> str:
-    from mbrl_mujoco.results import summarize
+    from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.viz.tables import render
 
     with ResultsStore(db, readonly=True) as store:

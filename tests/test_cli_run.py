@@ -13,8 +13,6 @@ import mbrl_mujoco.loop as loop
 from mbrl_mujoco.cli import main
 from mbrl_mujoco.events import BaseObserver
 from mbrl_mujoco.config import (
-    NN_MODELS,
-    PAPER_HIDDEN,
     ModelConfig,
     PlannerConfig,
     TrainConfig,
@@ -22,8 +20,8 @@ from mbrl_mujoco.config import (
     config_hash,
     config_to_dict,
     override_keys,
-    resolve_config,
 )
+from mbrl_mujoco.profiles import NN_MODELS, resolve_config
 from mbrl_mujoco.results import ResultsStore
 
 SMALL = ["--profile", "quick", "--episodes", "2", "--n-seeds", "2", "--set", "planner.n_sequences=20",
@@ -195,9 +193,20 @@ def test_no_store_runs_without_a_file(capsys, tmp_path, monkeypatch):
 # Configuration: profiles, overrides, hashing
 
 
+TABLE_4 = {  # the paper's Table 4, (layers, width): det NN and det ensemble, concrete dropout, anchored ensemble
+    "pendulum": ((2, 32), (2, 100), (2, 40)),
+    "inverted_pendulum": ((2, 40), (2, 100), (2, 40)),
+    "inverted_double_pendulum": ((2, 100), (2, 200), (2, 100)),
+    "reacher": ((2, 200), (2, 500), (2, 200)),
+    "hopper": ((3, 250), (3, 1024), (2, 500)),
+    "half_cheetah": ((3, 250), (3, 1024), (2, 500)),
+}
+
+
 def test_paper_profile_is_the_papers_procedure():
     ensembles = ("det_ensemble", "anchored_ensemble", "prob_ensemble")
-    for env, table in PAPER_HIDDEN.items():
+    for env, (nets, dropout, anchored) in TABLE_4.items():
+        table = {"det_nn": nets, "det_ensemble": nets, "concrete_dropout": dropout, "anchored_ensemble": anchored}
         for model in ("det_nn", "det_ensemble", "concrete_dropout", "anchored_ensemble", "prob_ensemble", "gp", "oracle"):
             config = resolve_config(env, model, profile="paper", seeds=range(5), device="cpu")
             assert config.planner == PlannerConfig(n_sequences=500, horizon=20, epsilon=0.01, n_explore_candidates=50)
@@ -299,7 +308,8 @@ def test_models_command_lists_settings_per_profile(capsys):
 def test_the_authors_choices_are_the_defaults_and_ours_is_one_flag():
     """Both profiles take the authors' code where the paper is silent; `--variant ours` puts back every one of our
     earlier readings, which are the settings' defaults (so stored configurations written before read the same)."""
-    from mbrl_mujoco.config import AUTHORS_CHOICES, ModelConfig, held_variants, variant_label
+    from mbrl_mujoco.config import ModelConfig
+    from mbrl_mujoco.profiles import held_variants, variant_label
 
     expected = {
         "det_nn": dict(init="he_normal", loss_reduction="mean"),

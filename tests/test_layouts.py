@@ -1,8 +1,10 @@
 """Observation layouts checked by name through dm_control's named indexing, a route independent of the tasks' own
-address look-ups: each task's observation must equal the quantities its docstring table names."""
+address look-ups: each task's observation must equal the quantities its docstring table names. And the package's
+layout: the checkout finds its tasks without an editable install, and the leaf modules import no registry."""
 
 from __future__ import annotations
 
+import ast
 from importlib import resources
 
 import numpy as np
@@ -100,3 +102,25 @@ def test_the_checkout_imports_its_tasks_and_viz_without_an_editable_install(tmp_
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == [str(root / "tasks" / "__init__.py"), "pendulum"]
+
+
+def _imported_modules(path) -> set[str]:
+    """The modules a source file imports, at any depth (lazy imports inside functions included)."""
+    tree = ast.parse(open(path).read())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            out.add(node.module)
+    return out
+
+
+@pytest.mark.parametrize("module, allowed", [
+    ("config", set()),  # a leaf: the registries' configuration, importing none of them
+    ("results", {"mbrl_mujoco.config", "mbrl_mujoco.events"}),  # the store keeps names, not classes
+])
+def test_leaf_modules_import_no_registry(module, allowed):
+    imported = _imported_modules(resources.files("mbrl_mujoco") / f"{module}.py")
+    ours = {name for name in imported if name.startswith("mbrl_mujoco")}
+    assert ours <= allowed, f"mbrl_mujoco/{module}.py imports {sorted(ours - allowed)}"

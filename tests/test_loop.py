@@ -9,7 +9,8 @@ import pytest
 import torch
 
 import mbrl_mujoco.loop as loop
-from mbrl_mujoco.config import ModelConfig, PlannerConfig, config_hash, config_to_dict, resolve_config
+from mbrl_mujoco.config import ModelConfig, PlannerConfig, config_hash, config_to_dict
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.events import BaseObserver
 from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction
 from mbrl_mujoco.loop import ReplayBuffer, prediction_diagnostics, run_cell

@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from mbrl_mujoco.cli import main as cli_main
-from mbrl_mujoco.config import PROFILED_MODELS, ModelConfig, paper_profile, quick_profile, resolve_config, uses_setting
+from mbrl_mujoco.config import ModelConfig
+from mbrl_mujoco.profiles import PROFILED_MODELS, paper_profile, quick_profile, resolve_config, uses_setting
 from mbrl_mujoco.models import (ENTRY_POINTS, MODEL_NAMES, MODELS, DynamicsModel, FitReport, Prediction, model_class,
                                 model_names)
 from mbrl_mujoco.viz.tables import model_label

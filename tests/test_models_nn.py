@@ -264,9 +264,7 @@ def test_imagine_rolls_out_the_mean_for_a_task(name):
 
 def test_paper_sizes_build():
     """The paper's largest network (concrete dropout, 3 × 1024, half_cheetah 23 → 17) builds and predicts."""
-    from mbrl_mujoco.config import PAPER_HIDDEN
-
-    layers, width = PAPER_HIDDEN["half_cheetah"]["concrete_dropout"]
+    layers, width = model_class("concrete_dropout").paper_hidden["half_cheetah"]
     config = ModelConfig("concrete_dropout", hidden=(width,) * layers, mc_samples=2)
     model = model_class("concrete_dropout")(in_dim=23, out_dim=17, config=config, generators=[torch.Generator()])
     assert model.dropout_rates.shape == (1, layers + 2)

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from mbrl_mujoco.cli import main as cli_main
-from mbrl_mujoco.config import PlannerConfig, resolve_config
+from mbrl_mujoco.config import PlannerConfig
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.events import Plan
 from mbrl_mujoco.loop import build_model
 from mbrl_mujoco.planning import Planner, planner_class, planner_names

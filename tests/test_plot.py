@@ -13,7 +13,8 @@ from PIL import Image
 
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import ResultsStore, summarize
+from mbrl_mujoco.results import ResultsStore
+from mbrl_mujoco.statistics import summarize
 from mbrl_mujoco.viz import plots
 
 ENVS = ("pendulum", "reacher", "hopper")

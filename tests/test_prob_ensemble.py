@@ -10,7 +10,8 @@ import math
 import pytest
 import torch
 
-from mbrl_mujoco.config import ModelConfig, TrainConfig, resolve_config
+from mbrl_mujoco.config import ModelConfig, TrainConfig
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.models import model_class
 from mbrl_mujoco.planning.exploration import information_gain
 from test_models_nn import _perturbed as perturbed

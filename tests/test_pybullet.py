@@ -11,7 +11,7 @@ import pytest
 
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.sim.pybullet_sim import INSTALL_HINT, flat_mjcf
-from mbrl_mujoco.tasks import TASK_NAMES, all_variants, get_task
+from mbrl_mujoco.tasks import all_variants, get_task
 
 pytest.importorskip("pybullet")
 
@@ -252,7 +252,7 @@ _TINY_RUN = [
 def _run(store, model: str, backend: str) -> None:
     from mbrl_mujoco.cli import main
 
-    from mbrl_mujoco.config import uses_setting
+    from mbrl_mujoco.profiles import uses_setting
 
     short = ["--set", "model.train.max_epochs=2"] if uses_setting(model, "model.train.max_epochs") else []
     assert main(["run", "--model", model, "--backend", backend, "--results", str(store), *_TINY_RUN, *short]) == 0

@@ -13,7 +13,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent, StepEvent
-from mbrl_mujoco.tasks import TASK_NAMES, all_variants, get_task
+from mbrl_mujoco.tasks import all_variants, get_task
 from mbrl_mujoco.viz.geometry import geom_archetypes, task_view, visible_geoms
 from mbrl_mujoco.viz.recording import EpisodeSelection, RerunRecorder, check_record_path
 
@@ -65,7 +65,7 @@ def task():
 @pytest.fixture(scope="module")
 def run(tmp_path_factory, task):
     """A real two-episode pendulum run with the oracle (the first episode random, the second planned), recorded."""
-    from mbrl_mujoco.config import resolve_config
+    from mbrl_mujoco.profiles import resolve_config
     from mbrl_mujoco.loop import run_cell
 
     config = resolve_config(

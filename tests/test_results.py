@@ -8,19 +8,11 @@ import sqlite3
 import numpy as np
 import pytest
 
-from mbrl_mujoco.config import config_hash, config_to_dict, resolve_config
+from mbrl_mujoco.config import config_hash, config_to_dict
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import (
-    APPLICATION_ID,
-    SCHEMA_VERSION,
-    ResultsStore,
-    StoreError,
-    StoreWriter,
-    hash_config,
-    pooled_mean_se,
-    seed_statistics,
-    _seal,
-)
+from mbrl_mujoco.results import APPLICATION_ID, SCHEMA_VERSION, ResultsStore, StoreError, StoreWriter, hash_config, _seal
+from mbrl_mujoco.statistics import pooled_mean_se, seed_statistics
 
 SEEDS = [3, 7]
 
@@ -152,7 +144,8 @@ def test_statistics_by_hand():
 def test_a_configuration_stored_before_a_setting_existed_reads_with_its_default(tmp_path):
     """Runs written before the authors' choices became options lack those keys; they read with the keys'
     defaults (our earlier readings, what they ran), so bench recognises them as `--variant ours` runs."""
-    from mbrl_mujoco.config import AUTHORS_CHOICES, config_hash, variant_label
+    from mbrl_mujoco.config import config_hash
+    from mbrl_mujoco.profiles import AUTHORS_CHOICES, variant_label
 
     ours = resolve_config("pendulum", "anchored_ensemble", profile="quick", seeds=(0,), device="cpu", variant="ours")
     old = config_to_dict(ours)

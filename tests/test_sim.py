@@ -15,7 +15,7 @@ import pytest
 
 from mbrl_mujoco.sim import BACKENDS, make_sim
 from mbrl_mujoco.sim.mujoco_sim import MujocoSim
-from mbrl_mujoco.tasks import TASK_NAMES, Task, all_variants, get_task
+from mbrl_mujoco.tasks import Task, all_variants, get_task
 
 TOY_XML = """
 <mujoco model="toy_hopper">

@@ -18,8 +18,8 @@ import pytest
 
 from mbrl_mujoco import grid
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import (SCHEMA_VERSION, ResultsStore, StoreError, StoreWriteError, StoreWriter,
-                                 row_checksum, summarize)
+from mbrl_mujoco.results import SCHEMA_VERSION, ResultsStore, StoreError, StoreWriteError, StoreWriter, row_checksum
+from mbrl_mujoco.statistics import summarize
 from mbrl_mujoco.viz.tables import render
 from test_bench import _cells, bench_args, episodes_of, fake_env, fake_runner, runs_of
 

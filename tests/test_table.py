@@ -13,7 +13,8 @@ import pytest
 
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import ResultsStore, RunEpisodes, StoreError, pool_episodes, summarize
+from mbrl_mujoco.results import ResultsStore, RunEpisodes, StoreError
+from mbrl_mujoco.statistics import pool_episodes, summarize
 
 SEEDS = [0, 1, 2]
 EPISODES = 4
@@ -163,7 +164,8 @@ def test_csv_numbers_and_bold(store_path):
 
 def real_config(env, model, seeds, **overrides):
     """A resolved quick-profile configuration as stored (a variant wherever `overrides` change a setting)."""
-    from mbrl_mujoco.config import config_to_dict, resolve_config
+    from mbrl_mujoco.config import config_to_dict
+    from mbrl_mujoco.profiles import resolve_config
 
     return config_to_dict(resolve_config(env, model, profile="quick", seeds=seeds, device="cpu", overrides=overrides))
 

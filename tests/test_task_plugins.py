@@ -3,12 +3,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from pathlib import Path  # noqa: F401  a class that is no Task, named as test_task_plugins:Path
 
 import pytest
 
 from mbrl_mujoco.cli import main as cli_main
-from mbrl_mujoco.config import resolve_config
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.results import ResultsStore
 from mbrl_mujoco.tasks import get_task
 from mbrl_mujoco.tasks.pendulum import Pendulum

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import torch
 
-from mbrl_mujoco.config import resolve_config
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.tasks import get_task, task_class, task_variants
 from mbrl_mujoco.tasks.inverted_double_pendulum_paper import InvertedDoublePendulumPaper

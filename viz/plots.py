@@ -1,6 +1,6 @@
 """Figures from the results store: learning curves as in the paper's Figure 1 and compute-time bars (matplotlib, Agg).
 
-Input is `mbrl_mujoco.results.summarize`'s list of CellSummary. Every figure gives a model the same colour.
+Input is `mbrl_mujoco.statistics.summarize`'s list of CellSummary. Every figure gives a model the same colour.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from mbrl_mujoco.results import CellSummary  # noqa: E402
+from mbrl_mujoco.statistics import CellSummary  # noqa: E402
 from mbrl_mujoco.viz.tables import Row, row_label, task_label  # noqa: E402
 
 # Okabe-Ito colours (distinguishable with the common colour-vision deficiencies); the oracle in black, dashed.

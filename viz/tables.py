@@ -1,6 +1,6 @@
 """Results tables in the paper's Table 1 layout (rows: models, columns: tasks), as markdown, LaTeX, CSV or JSON.
 
-Input is `mbrl_mujoco.results.summarize`'s list of CellSummary; each (profile, backend) group gets its own tables.
+Input is `mbrl_mujoco.statistics.summarize`'s list of CellSummary; each (profile, backend) group gets its own tables.
 A row is a (model, variant) pair: a model run under settings other than its profile's own is a row of its own,
 labelled by what differs ("Gaussian Process · gp_mode=fitted").
 """
@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from mbrl_mujoco.config import VARIANTS
+from mbrl_mujoco.profiles import VARIANTS
 from mbrl_mujoco.models import LEARNT_MODELS, model_label as class_label
-from mbrl_mujoco.results import SAMPLE_EFFICIENCY_FRACTION, CellSummary
+from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION, CellSummary
 
 FORMATS = ("markdown", "latex", "csv", "json")
 

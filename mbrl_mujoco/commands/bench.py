@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
-from mbrl_mujoco.config import DEVICES, PROFILES, VARIANTS
+from mbrl_mujoco.config import DEVICES, PROFILES
+from mbrl_mujoco.profiles import VARIANTS
 from mbrl_mujoco.sim import BACKENDS
 
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
@@ -89,10 +90,11 @@ def load_runner(spec: str | None) -> Callable:
 
 
 def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Callable[[str, str], Any]:
-    """(env, model) → Cell, through config.resolve_config with the command's profile, seeds and overrides. A grid's
+    """(env, model) → Cell, through profiles.resolve_config with the command's profile, seeds and overrides. A grid's
     `model.<field>` setting goes to the models that read that field (`config.uses_setting`); the others run as
     their profile has them."""
-    from mbrl_mujoco.config import config_hash, config_to_dict, resolve_config, uses_setting
+    from mbrl_mujoco.config import config_hash, config_to_dict
+    from mbrl_mujoco.profiles import resolve_config, uses_setting
     from mbrl_mujoco.grid import Cell
 
     seeds = args.seeds or tuple(range(args.n_seeds))
@@ -110,7 +112,8 @@ def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Call
 
 def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco import grid
-    from mbrl_mujoco.config import parse_set, uses_setting
+    from mbrl_mujoco.config import parse_set
+    from mbrl_mujoco.profiles import uses_setting
     from mbrl_mujoco.models import MODEL_NAMES, model_class
     from mbrl_mujoco.results import ResultsStore, StoreError
     from mbrl_mujoco.tasks import TASK_NAMES, task_class

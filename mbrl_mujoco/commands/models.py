@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from mbrl_mujoco.config import PROFILES, RunConfig, config_to_dict, override_keys, resolve_config
+from mbrl_mujoco.config import PROFILES, RunConfig, config_to_dict, override_keys
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.models import MODEL_NAMES, model_class
 from mbrl_mujoco.tasks import TASK_NAMES, get_task
 
@@ -51,7 +52,8 @@ def _row(config: RunConfig) -> dict[str, str]:
 def keys() -> list[str]:
     """The `--set` keys, a string option's values beside it (the authors' first), then each task's own options
     (`task_options.<name>`) with their defaults, per variant."""
-    from mbrl_mujoco.config import CHOICES, _task_option_defaults
+    from mbrl_mujoco.config import CHOICES
+    from mbrl_mujoco.profiles import task_option_defaults
     from mbrl_mujoco.tasks import task_variants
 
     lines = [f"{key}  ({' | '.join(CHOICES[key])})" if key in CHOICES else key for key in override_keys()]
@@ -59,7 +61,7 @@ def keys() -> list[str]:
               "variant and the authors' task options, config.AUTHORS_TASK_OPTIONS):"]
     for env in TASK_NAMES:
         for variant in task_variants(env):
-            options = {**_task_option_defaults(env, variant), "variant": variant}
+            options = {**task_option_defaults(env, variant), "variant": variant}
             lines.append(f"  {env} ({variant}): " + ", ".join(f"{k}={v}" for k, v in options.items()))
     return lines
 

@@ -23,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.commands.bench import parse_names
     from mbrl_mujoco.commands.table import no_finished_runs
-    from mbrl_mujoco.results import ResultsStore, StoreError, summarize, write_error
+    from mbrl_mujoco.results import ResultsStore, StoreError, write_error
+    from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.tasks import TASK_NAMES
     from mbrl_mujoco.viz.plots import FIGURE_FORMATS, write_figures
     from mbrl_mujoco.viz.tables import group_cells

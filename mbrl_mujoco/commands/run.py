@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
-from mbrl_mujoco.config import DEVICES, PROFILES, VARIANTS, RunConfig, config_hash, config_to_dict, parse_set, resolve_config
+from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set
+from mbrl_mujoco.profiles import VARIANTS, resolve_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 from mbrl_mujoco.models import ENTRY_POINTS, MODEL_NAMES
 from mbrl_mujoco.sim import BACKENDS
@@ -142,7 +143,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _summary(config: RunConfig, returns: np.ndarray, results: Path | None) -> None:
     """Mean return over all episodes and seeds ± its standard error (the paper's Table 1), then per seed."""
-    from mbrl_mujoco.results import pooled_mean_se
+    from mbrl_mujoco.statistics import pooled_mean_se
 
     mean, sem, _ = pooled_mean_se(returns)
     print(

@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mbrl_mujoco.results import ResultsStore, StoreError, summarize
+    from mbrl_mujoco.results import ResultsStore, StoreError
+    from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.viz.tables import render
 
     profile = None if args.profile == "all" else args.profile

@@ -7,7 +7,8 @@ import json
 import sys
 
 from mbrl_mujoco.commands import markdown_table
-from mbrl_mujoco.config import PROFILES, resolve_config
+from mbrl_mujoco.config import PROFILES
+from mbrl_mujoco.profiles import resolve_config
 from mbrl_mujoco.tasks import TASK_NAMES, Task, get_task
 
 HELP = ("List the tasks as a profile runs them: variant, observation and action sizes, action box, dt, horizon, "

@@ -49,6 +49,8 @@ class ConcreteDropoutNN(NeuralModel):
     """
 
     settings = ("hidden", "standardize", "mc_samples", "regularizer_n", "dropout_masks", "loss_reduction", "train")
+    paper_hidden = {"pendulum": (2, 100), "inverted_pendulum": (2, 100), "inverted_double_pendulum": (2, 200),
+                    "reacher": (2, 500), "hopper": (3, 1024), "half_cheetah": (3, 1024)}
 
     members = 1
     P_INIT = 0.1

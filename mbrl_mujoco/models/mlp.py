@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import Sequence
+from typing import ClassVar, Mapping, Sequence
 
 import torch
 
@@ -129,6 +129,9 @@ class NeuralModel(DynamicsModel):
     """
 
     members: int = 1
+    paper_hidden: ClassVar[Mapping[str, tuple[int, int]]] = {}
+    """Its hidden layers in the paper profile, task → (layers, width): its column of the paper's Table 4. A task it
+    does not list (a task of one's own) gives its own `Task.model_width`."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -283,6 +286,8 @@ class DeterministicNN(_StackedMLP):
     init 'he_normal', loss_reduction 'mean'."""
 
     settings = ("hidden", "standardize", "init", "loss_reduction", "output_bias", "train")
+    paper_hidden = {"pendulum": (2, 32), "inverted_pendulum": (2, 40), "inverted_double_pendulum": (2, 100),
+                    "reacher": (2, 200), "hopper": (3, 250), "half_cheetah": (3, 250)}
 
     members = 1
 
@@ -304,6 +309,7 @@ class DeterministicEnsemble(_Ensemble):
     loss_reduction 'mean', member_order 'own'."""
 
     settings = ("hidden", "members", "standardize", "init", "loss_reduction", "output_bias", "train")
+    paper_hidden = DeterministicNN.paper_hidden
 
 
 class AnchoredEnsemble(_Ensemble):
@@ -328,6 +334,8 @@ class AnchoredEnsemble(_Ensemble):
 
     settings = ("hidden", "members", "standardize", "anchor_data_noise", "anchor_lambda", "anchor_init",
                 "output_bias", "regularizer_n", "loss_reduction", "train")
+    paper_hidden = {"pendulum": (2, 40), "inverted_pendulum": (2, 40), "inverted_double_pendulum": (2, 100),
+                    "reacher": (2, 200), "hopper": (2, 500), "half_cheetah": (2, 500)}
 
     FIRST_LAYER_PRIOR_SCALE = 20.0
 

@@ -46,7 +46,7 @@ import torch
 import torch.nn.functional as F
 
 from mbrl_mujoco.models.base import Prediction
-from mbrl_mujoco.models.mlp import _Ensemble
+from mbrl_mujoco.models.mlp import DeterministicEnsemble, _Ensemble
 
 PROPAGATIONS = ("mean", "ts_inf")
 
@@ -61,6 +61,10 @@ class ProbabilisticEnsemble(_Ensemble):
     `parameters()`."""
 
     settings = ("hidden", "members", "standardize", "init", "pe_propagation", "train")
+    paper_hidden = DeterministicEnsemble.paper_hidden
+    """Not in the paper, nor in its authors' code (their option `probabilistic_ensemble` builds the anchored
+    ensemble, models/PNN.py): it takes the deterministic ensemble's widths, the same networks with a variance head,
+    so that the two differ only in the loss."""
 
     heads = 2
     MAX_LOGVAR_INIT = 0.5
