@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from mbrl_mujoco.commands import bench, crosscheck, models, plot, run, table, tasks
@@ -27,7 +28,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.main(args)
+    try:
+        return args.main(args)
+    except BrokenPipeError:  # the reader went away (`mbrl-mujoco models | head`): stop quietly, as `cat` does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so that the final flush at exit is quiet
+        return 128 + 13  # the shell's status for SIGPIPE
 
 
 if __name__ == "__main__":

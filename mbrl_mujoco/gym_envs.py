@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from importlib import resources
 
 import gymnasium
 import numpy as np
@@ -45,7 +44,7 @@ class TaskEnv(MujocoEnv):
         # MujocoEnv checks render_fps against its dt, so it is set per instance before MujocoEnv.__init__.
         self.metadata = {"render_modes": _RENDER_MODES, "render_fps": int(np.round(1.0 / self.task.dt))}
         super().__init__(
-            str(resources.files("mbrl_mujoco.tasks") / self.task.xml_file),
+            str(self.task.xml_path),
             self.task.frame_skip,
             observation_space=Box(-np.inf, np.inf, shape=(self.task.obs_dim,), dtype=np.float64),
             render_mode=render_mode,

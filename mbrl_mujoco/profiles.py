@@ -303,6 +303,47 @@ def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, 
     return estimate
 
 
+# What a unit of each cell's work costs on one core, measured on the development machine (2 cores, one 512² float32
+# product at 55 GFLOP/s on one thread) from the paper store's timings (`runs.time_planning`, `time_training`).
+FLOP_S = 1 / 3e10
+"""Seconds per FLOP of a network's dense layers at the sizes the planner and the training use."""
+MODEL_CALL_S = 4e-4
+"""Seconds of fixed cost per model call of a planning step (the tensors, the reward, the sampling around it)."""
+BATCH_S = 2e-3
+"""Seconds of fixed cost per minibatch of training, every member's."""
+GP_ENTRY_S = 8e-9
+"""Seconds per kernel entry of the GP's planning: a query row against a buffer row, per kernel."""
+SIM_STEP_S = 9e-7
+"""Seconds per MuJoCo step and degree of freedom of the oracle's rollouts (times 1 + nv)."""
+
+
+def cost_estimate(config: RunConfig) -> float:
+    """Core-seconds the cell `config` will take on one core, good to a factor of about 3 on the cells of the paper
+    store: its planning (H model calls a step, on every step of every episode but the first, random one) and its
+    training (up to max_epochs over the buffer after every episode), from the constants above."""
+    task = get_task(config.env, **config.task_options)
+    model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
+    steps = config.episode_steps or task.horizon
+    rows = [min(config.buffer_size, k * steps) for k in range(1, config.episodes)]  # buffer before each planned episode
+    planned = len(rows) * steps
+    cls = model_class(model.name)
+    if issubclass(cls, NeuralModel):
+        passes = model.mc_samples if model.name == "concrete_dropout" else model.members
+        widths = [task.obs_dim + task.act_dim, *model.hidden, 2 * task.obs_dim]
+        row_flops = 2 * sum(a * b for a, b in zip(widths, widths[1:]))
+        plan = planned * h * (MODEL_CALL_S + s * n * passes * row_flops * FLOP_S)
+        members = s * model.members
+        train = sum(model.train.max_epochs * (members * 3 * row_flops * b * FLOP_S + b / model.train.batch_size
+                                              * BATCH_S) for b in rows)
+        return plan + train
+    if model.name == "gp":
+        kernels = 1 if model.gp_kernel == "shared" else task.obs_dim
+        return sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
+    if model.name == "oracle":
+        return planned * h * (MODEL_CALL_S + s * n * task.frame_skip * (1 + task.model.nv) * SIM_STEP_S)
+    return planned * h * MODEL_CALL_S  # a plugin model: its calls' fixed cost, all that is known of it
+
+
 def _physical_memory() -> int | None:
     """This machine's RAM in bytes, None where the OS does not say."""
     try:

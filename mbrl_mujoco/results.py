@@ -173,16 +173,18 @@ def package_versions() -> dict[str, str | None]:
 
 @functools.lru_cache(maxsize=1)
 def git_revision() -> str | None:
-    """The source tree's git commit (with '+dirty' when it has uncommitted changes), or None outside a checkout."""
+    """The source tree's git commit (with '+dirty' when it has uncommitted changes): for a non-editable install the
+    one its build recorded (`REVISION`, written by setup.py), else the checkout's own; None when neither says."""
+    recorded = Path(__file__).with_name("REVISION")
+    if recorded.is_file():
+        return recorded.read_text().strip() or None
     root = Path(__file__).resolve().parent.parent
     try:
         rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
         if rev.returncode != 0:
             return None
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=5,
-        )
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
         return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return None

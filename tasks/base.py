@@ -47,9 +47,12 @@ class Task(abc.ABC):
     variant: ClassVar[str] = "gymnasium"
     """Which environment the task rebuilds: 'gymnasium' (v5 / Pendulum-v1) or 'paper' (what the paper ran)."""
     xml_file: ClassVar[str]
-    gym_id: ClassVar[str]
-    """Gymnasium id under which the task is registered, e.g. 'mbrl_mujoco/Pendulum-v0'."""
+    gym_id: ClassVar[str | None] = None
+    """Gymnasium id under which the task is registered, e.g. 'mbrl_mujoco/Pendulum-v0'; None for a task from
+    outside the package (a plugin), which `gym_envs` does not register (`TaskEnv(task)` serves it all the same)."""
     obs_names: ClassVar[tuple[str, ...]]
+    """One name per observation entry, in order (the docstring's table): `obs_dim` counts them and `obs.<name>` is
+    an entry's index, so each must be an identifier not starting with '_' (`mbrl_mujoco.testing.check_task`)."""
     frame_skip: ClassVar[int]
     """Physics steps per control step: dt = timestep × frame_skip."""
     horizon: ClassVar[int]
@@ -68,11 +71,16 @@ class Task(abc.ABC):
     post_step: ClassVar[Callable[[np.ndarray, np.ndarray, float], None] | None] = None
     """Optional in-place correction of (qpos, qvel) after each control step, given dt (the pendulum's speed clip)."""
 
-    @cached_property
-    def model(self) -> mujoco.MjModel:
+    @property
+    def xml_path(self) -> Path:
         """The MJCF `xml_file`, beside the module of the class that names it (a plugin task's beside its own code)."""
         owner = next(cls for cls in type(self).__mro__ if "xml_file" in vars(cls))
-        return mujoco.MjModel.from_xml_path(str(Path(inspect.getfile(owner)).with_name(self.xml_file)))
+        return Path(inspect.getfile(owner)).with_name(self.xml_file)
+
+    @cached_property
+    def model(self) -> mujoco.MjModel:
+        """The model loaded from `xml_path`."""
+        return mujoco.MjModel.from_xml_path(str(self.xml_path))
 
     @cached_property
     def obs(self) -> ObsLayout:

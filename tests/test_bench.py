@@ -608,3 +608,49 @@ def test_free_cores_are_the_idle_share_within_our_cores(monkeypatch):
     monkeypatch.setattr("builtins.open", lambda *a, **k: (_ for _ in ()).throw(OSError("no /proc")))
     monkeypatch.setattr(grid.os, "getloadavg", lambda: (5.5, 0, 0))
     assert grid.free_cores(window=0) == 1  # without /proc: 6 cores less a load of 5.5, at least 1
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The grid's cost, estimated before it starts
+
+
+def test_cost_estimate_scales_with_the_work():
+    from mbrl_mujoco.profiles import cost_estimate, resolve_config
+
+    def cost(env, model, **kw):
+        profile = kw.pop("profile", "paper")
+        return cost_estimate(resolve_config(env, model, profile=profile, device="cpu", **{"seeds": (0,), **kw}))
+
+    assert cost("pendulum", "det_nn", episodes=1) == 0  # the first episode is random: nothing planned or fitted
+    one, five = cost("pendulum", "det_ensemble"), cost("pendulum", "det_ensemble", seeds=range(5))
+    assert 1.5 < five / one < 5  # seeds in lockstep share each call's fixed cost
+    assert cost("pendulum", "gp", overrides={"model.gp_kernel": "per_output"}) > 2 * cost("pendulum", "gp")
+    assert cost("half_cheetah", "concrete_dropout", seeds=range(5)) > 100 * 3600  # hundreds of core-hours on a CPU
+    quick = sum(cost(env, model, profile="quick", seeds=range(5)) for env in TASK_NAMES for model in MODEL_NAMES)
+    assert quick < 3600, "the README's first command, the quick grid, must start without --yes"
+
+
+def test_a_grid_above_the_threshold_needs_yes_and_nothing_is_created(tmp_path, capsys):
+    db = tmp_path / "r.db"
+    assert cli_main(["bench", "--results", str(db), "--envs", "hopper", "--models", "concrete_dropout",
+                     "--cell-runner", "test_bench:fake_runner"]) == 2
+    err = capsys.readouterr().err
+    assert "estimated at" in err and "core-hours" in err and "--yes" in err
+    assert not db.exists()
+    assert cli_main(bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", "--yes",
+                               "--profile", "paper", "--episodes", "3")) == 0
+    assert "estimated work" in capsys.readouterr().err
+
+
+def test_the_estimate_counts_only_the_cells_left_to_run(tmp_path, capsys, monkeypatch):
+    from mbrl_mujoco.commands import bench
+
+    db = tmp_path / "r.db"
+    args = bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", envs="pendulum",
+                      models="det_nn", episodes=40)
+    monkeypatch.setattr(bench, "ASK_ABOVE_CORE_HOURS", 1e-4)
+    assert cli_main(args) == 2  # above the (lowered) threshold
+    assert cli_main([*args, "--yes"]) == 0
+    capsys.readouterr()
+    assert cli_main(args) == 0  # done: nothing left to run, so nothing to ask
+    assert "estimated work 0.0 core-hours" in capsys.readouterr().err

@@ -87,3 +87,13 @@ def test_markdown_table_aligns_printed_columns():
 
     lines = markdown_table(["a", "reward"], [["θ̇", "-1"], ["xy", "-10.5"]])  # θ̇ is θ and a combining dot
     assert lines == ["| a  | reward |", "| -- | ------ |", "| θ̇  | -1     |", "| xy | -10.5  |"]
+
+
+@pytest.mark.parametrize("command", [["models"], ["tasks"]])
+def test_a_reader_that_stops_early_gets_no_traceback(command):
+    """`mbrl-mujoco models | head -1`: the listing stops quietly with the shell's SIGPIPE status."""
+    process = subprocess.Popen([sys.executable, "-m", "mbrl_mujoco", *command], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, bufsize=0)
+    process.stdout.close()  # the reader goes away before the first line (the command takes a second to import)
+    stderr = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141 and "Traceback" not in stderr, stderr

@@ -5,6 +5,7 @@ layout: the checkout finds its tasks without an editable install, and the leaf m
 from __future__ import annotations
 
 import ast
+import os
 from importlib import resources
 
 import numpy as np
@@ -102,6 +103,31 @@ def test_the_checkout_imports_its_tasks_and_viz_without_an_editable_install(tmp_
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == [str(root / "tasks" / "__init__.py"), "pendulum"]
+
+
+def test_a_non_editable_install_records_its_git_revision(tmp_path):
+    """`pip install .` builds a copy with no git beside it: the build records the revision (setup.py), and the store
+    reads it from there (`results.git_revision`)."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    if shutil.which("git") is None or subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
+                                                     capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    source = tmp_path / "source"  # a copy, so that the build's own files stay out of the checkout
+    subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(root), str(source)], check=True, timeout=120)
+    head = subprocess.run(["git", "-C", str(source), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--target",
+                    str(tmp_path / "site"), str(source)], check=True, capture_output=True, timeout=300)
+    shutil.rmtree(source)  # the installed copy alone is left
+    code = "from mbrl_mujoco.results import git_revision; print(git_revision())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(tmp_path / "site")})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1] == head
 
 
 def _imported_modules(path) -> set[str]:

@@ -6,7 +6,8 @@ file through a recording stream of its own, so several recordings in one process
 `rerun PATH.rrd`; viz/README.md describes the layout.
 
 Timelines: `step` (control step within the episode), `global_step` (control steps since the run started) and
-`episode`. Entities, for the recorded seed (`<name>` is an observation dimension's name):
+`episode` (from 1, as the plots count). Entities, for the recorded seed (`<name>` is an observation dimension's
+name):
 
 | entity | what | when |
 | --- | --- | --- |
@@ -110,7 +111,7 @@ def check_complete(path: Path) -> None:
 class RerunRecorder(BaseObserver):
     """Writes one seed's chosen episodes to a rerun recording (see the module docstring for what it holds).
 
-    `episodes`: an `EpisodeSelection` or its text ('last', 'all', '0,5,9'). `seed`: which of the run's seeds to
+    `episodes`: an `EpisodeSelection` or its text ('last', 'all', '1,5,10'). `seed`: which of the run's seeds to
     record (a seed value, default the first). `candidates`: how many candidate sequences to draw (at most what the
     planner reports). The file is created when the run starts and complete once the run ends (`on_run_end`).
     """
@@ -160,7 +161,7 @@ class RerunRecorder(BaseObserver):
 
     def on_step(self, event: StepEvent) -> None:
         episode = event.episode
-        wanted = self.selection.mode != "list" or episode in self.selection.episodes
+        wanted = self.selection.mode != "list" or episode + 1 in self.selection.episodes
         if wanted:
             self._rows.append(self._row(event, self._global_step))
         self._global_step += 1
@@ -229,7 +230,7 @@ class RerunRecorder(BaseObserver):
         return [
             rr.TimeColumn("step", sequence=[r.step for r in rows]),
             rr.TimeColumn("global_step", sequence=[r.global_step for r in rows]),
-            rr.TimeColumn("episode", sequence=[r.episode for r in rows]),
+            rr.TimeColumn("episode", sequence=[r.episode + 1 for r in rows]),
         ]
 
     def _write_episode(self, rows: list[_Row]) -> None:
@@ -266,7 +267,7 @@ class RerunRecorder(BaseObserver):
 
         if plan_rows:
             self._write_plans(rows, plan_rows, visited, qpos, horizon)
-        self.recorded_episodes.append(rows[0].episode)
+        self.recorded_episodes.append(rows[0].episode + 1)
 
     def _write_plans(
         self, rows: list[_Row], plan_rows: list[int], visited: np.ndarray, qpos: np.ndarray, horizon: int

@@ -17,6 +17,8 @@ from mbrl_mujoco.sim import BACKENDS
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
 
 EXECUTORS = ("local", "ray")
+ASK_ABOVE_CORE_HOURS = 1.0
+"""A grid whose estimated work (`profiles.cost_estimate`) is larger starts only with --yes."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,6 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="join this Ray cluster ('auto' or host:port); default: start a local head on 127.0.0.1")
     parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
     parser.add_argument("--force", action="store_true", help="redo every cell, even finished ones")
+    parser.add_argument("--yes", action="store_true",
+                        help=f"start even a grid estimated at more than {ASK_ABOVE_CORE_HOURS:g} core-hour(s) of work")
     # Tests inject a stand-in for the loop's run_cell as MODULE:FUNCTION (a picklable module-level function).
     parser.add_argument("--cell-runner", default=None, help=argparse.SUPPRESS)
 
@@ -134,6 +138,7 @@ def main(args: argparse.Namespace) -> int:
         if args.executor == "ray":
             grid.import_ray()
         results = Path(args.results)
+        check_cost(cells, results, args)
         if args.results == DEFAULT_RESULTS:
             results.parent.mkdir(parents=True, exist_ok=True)  # only the default folder is made for the user
         store = ResultsStore(results)
@@ -168,6 +173,25 @@ def main(args: argparse.Namespace) -> int:
             executor.close()
     print_summary(outcomes, store.path)
     return 1 if any(outcome.status in ("failed", "interrupted") for outcome in outcomes) else 0
+
+
+def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
+    """Print the estimated work of the cells still to run (all of them when the store does not exist yet); refuse,
+    with ValueError, to start more than ASK_ABOVE_CORE_HOURS of it without --yes."""
+    from mbrl_mujoco import grid
+    from mbrl_mujoco.profiles import cost_estimate
+    from mbrl_mujoco.results import ResultsStore
+
+    if results.exists():
+        with ResultsStore(results, readonly=True) as store:
+            cells = grid.schedule(store, cells, force=args.force).to_run
+    hours = sum(cost_estimate(cell.config) for cell in cells) / 3600
+    print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's (good to a factor "
+          f"of 3)", file=sys.stderr)
+    if hours > ASK_ABOVE_CORE_HOURS and not args.yes:
+        raise ValueError(f"this grid is estimated at {hours:.1f} core-hours (more than {ASK_ABOVE_CORE_HOURS:g}); "
+                         f"add --yes to start it, or run fewer cells (--envs, --models), seeds (--seeds) or the quick "
+                         f"profile (--profile quick)")
 
 
 class GridProgress:

@@ -9,7 +9,7 @@ import sys
 from mbrl_mujoco.commands import markdown_table
 from mbrl_mujoco.config import PROFILES
 from mbrl_mujoco.profiles import resolve_config
-from mbrl_mujoco.tasks import TASK_NAMES, Task, get_task
+from mbrl_mujoco.tasks import Task, get_task, task_names
 
 HELP = ("List the tasks as a profile runs them: variant, observation and action sizes, action box, dt, horizon, "
         "episodes, the paper's reward.")
@@ -65,7 +65,7 @@ def _box_text(low: list[float], high: list[float]) -> str:
 def _table(rows: list[dict]) -> str:
     cells = []
     for row in rows:
-        text = {k: str(v) for k, v in row.items()}
+        text = {k: "–" if v is None else str(v) for k, v in row.items()}
         text |= {"dt": f"{row['dt']:g}", "act_low": _box_text(row["act_low"], row["act_high"])}
         cells.append([text[k] for k in _COLUMNS])
     return "\n".join(markdown_table(list(_COLUMNS.values()), cells))
@@ -73,7 +73,7 @@ def _table(rows: list[dict]) -> str:
 
 def main(args: argparse.Namespace) -> int:
     rows, failed = [], []
-    for name in TASK_NAMES:
+    for name in task_names():  # the built-in tasks, then the installed plugins
         try:
             config = resolve_config(name, "oracle", profile=args.profile, seeds=(0,), device="cpu")
             rows.append(describe(get_task(name, **config.task_options), config.episode_steps))

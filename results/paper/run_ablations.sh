@@ -6,7 +6,7 @@
 set -u
 cd "$(git rev-parse --show-toplevel)"
 MBRL=${MBRL:-mbrl-mujoco}
-B="$MBRL bench --profile paper --workers 1 --threads 1 --results results/paper/results.db --envs pendulum"
+B="$MBRL bench --yes --profile paper --workers 1 --threads 1 --results results/paper/results.db --envs pendulum"
 # (b) a random validation split instead of Keras' newest 10 %
 $B --models det_nn,det_ensemble,anchored_ensemble --n-seeds 5 --set model.train.val_split=random
 # (c) the deterministic NN: the task as before (Pendulum-v1, θ from atan2), the authors' model and training

@@ -15,7 +15,7 @@ commit() {  # commit PATH MESSAGE: the store, if it changed
         sleep 5  # another commit holds the index
     done
 }
-B="$MBRL bench --workers 1 --threads 1"
+B="$MBRL bench --yes --workers 1 --threads 1"
 # the probabilistic ensemble on the quick grid, beside the other models
 $B --profile quick --results results/quick/results.db --models prob_ensemble
 commit results/quick/results.db "results/quick: the probabilistic ensemble on the six tasks"
