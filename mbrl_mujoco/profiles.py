@@ -318,8 +318,8 @@ SIM_STEP_S = 9e-7
 
 
 def cost_estimate(config: RunConfig) -> float:
-    """Core-seconds the cell `config` will take on one core, good to a factor of about 3 on the cells of the paper
-    store: its planning (H model calls a step, on every step of every episode but the first, random one) and its
+    """Core-seconds the cell `config` will take on one core (0.3 to 3 times the time each cell of the committed
+    stores took): its planning (H model calls a step, on every step of every episode but the first, random one) and its
     training (up to max_epochs over the buffer after every episode), from the constants above."""
     task = get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
