@@ -545,3 +545,30 @@ def test_concrete_dropout_in_place_path_equals_the_training_formula(passes, vari
         if variance:
             torch.testing.assert_close(fast[1], slow[1].detach())
         torch.testing.assert_close(x, torch.randn(2, rows, 3, generator=torch.Generator().manual_seed(rows), dtype=F64))
+
+
+@pytest.mark.parametrize("name", ["det_nn", "det_ensemble", "anchored_ensemble", "prob_ensemble"])
+@pytest.mark.parametrize("standardize", [False, True])
+def test_the_planners_imagine_predicts_what_predict_does(name, standardize):
+    """The planner's feature-major `imagine` (one product per layer, biases inside, the member mean in the last
+    layer) against the obvious reference, H calls of `predict`: equal to rounding in float64, on three hidden
+    layers of different widths and members that differ; the same best sequence is chosen."""
+    from mbrl_mujoco.planning.base import score
+
+    task = get_task("pendulum")
+    config = ModelConfig(name, hidden=(16, 8, 12), members=3, standardize=standardize,
+                         train=TrainConfig(max_epochs=3))
+    generators = [torch.Generator().manual_seed(seed) for seed in (0, 1)]
+    model = model_class(name).for_task(task, config=config, generators=generators, dtype=F64)
+    x = torch.randn(2, 64, 4, dtype=F64, generator=torch.Generator().manual_seed(5)) * 2
+    model.fit(x, 0.3 * torch.sin(x[..., :3]) + 0.1)
+    obs = torch.tensor([[1.0, 0.0, 0.5], [0.0, -1.0, -2.0]], dtype=F64)
+    actions = torch.rand(2, 200, 15, 1, dtype=F64, generator=torch.Generator().manual_seed(6)) * 4 - 2
+    fast, slow = model.imagine(obs, actions), DynamicsModel.imagine(model, obs, actions)
+    assert fast.shape == (2, 200, 15, 3) and fast.dtype == F64
+    torch.testing.assert_close(fast, slow, rtol=1e-12, atol=1e-12)
+    assert torch.equal(score(task, obs, actions, fast).argmax(1), score(task, obs, actions, slow).argmax(1))
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        model.imagine(obs, actions.clone().index_fill_(1, torch.tensor([7]), float("nan")))
+    with pytest.raises(ValueError, match="shape"):
+        model.imagine(obs[:, :2], actions)

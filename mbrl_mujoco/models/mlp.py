@@ -31,7 +31,7 @@ from typing import ClassVar, Mapping, Sequence
 
 import torch
 
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_finite
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.models.training import make_optimizer, train
 
@@ -268,6 +268,58 @@ class _StackedMLP(NeuralModel):
         if self.members == 1:
             return Prediction(out[:, 0], None, None)
         return Prediction(out.mean(dim=1), out.var(dim=1, correction=0) if variance else None, None)
+
+    def imagine(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """`DynamicsModel.imagine` (the member mean fed back, H predictions), computed the planner's way
+        (`_planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the N sequences with its bias
+        inside. Equal to the row-major `predict` path up to summation order; inputs are checked once, not at every
+        step."""
+        s, n, horizon, act_dim = actions.shape
+        self.check_queries(torch.cat([obs, actions[:, 0, 0]], dim=-1)[:, None])
+        check_finite("actions", actions)
+        with torch.no_grad():
+            first, hidden, last = self._planning_layers()
+            x_scaler, y_scaler = self.scalers or (None, None)
+            steps = actions.to(device=self.device, dtype=self.dtype).permute(0, 2, 3, 1)  # (S × H × act × N)
+            ones = torch.ones(s, 1, n, device=self.device, dtype=self.dtype)
+            state = obs.to(device=self.device, dtype=self.dtype)[:, :, None].expand(s, self.out_dim, n)
+            predicted = []
+            for t in range(horizon):
+                x = torch.cat([state, steps[:, t]], dim=1)
+                if x_scaler is not None:
+                    x = (x - x_scaler.mean.mT) / x_scaler.std.mT
+                z = torch.bmm(first, torch.cat([x, ones], dim=1)).relu_()
+                z = z.view(s * self.members, -1, n)
+                for w in hidden:
+                    z = torch.bmm(w, z).relu_()
+                delta = torch.bmm(last, z.view(s, -1, n))
+                if y_scaler is not None:
+                    delta = delta * y_scaler.std.mT + y_scaler.mean.mT
+                state = state + delta
+                predicted.append(state)
+            return torch.stack(predicted, dim=1).permute(0, 3, 1, 2).contiguous()
+
+    def _planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
+        """The weights of `imagine`, transposed, each with its bias as one more input column that multiplies a row
+        of ones; every hidden layer also has one more output row that carries the ones to the next layer (a zero
+        weight row with bias 1, which the ReLU keeps at 1). So a layer is one product, no bias added apart.
+        - first `(S × E·(h₁+1) × in+1)`: a seed's members stacked, as their inputs are the same;
+        - hidden `(S·E × h+1 × h'+1)` each;
+        - last `(S × out × E·(h+1))`: the members' hidden units side by side, each member's mean head divided by E,
+          so that the product is the member mean."""
+        s, e, out = self.n_seeds, self.members, self.out_dim
+
+        def carry_ones(w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:  # (P × in × h), (P × 1 × h) → (P × h+1 × in+1)
+            top = torch.cat([w.mT, b.mT], dim=2)
+            row = torch.zeros_like(top[:, :1])
+            row[:, 0, -1] = 1
+            return torch.cat([top, row], dim=1)
+
+        first = carry_ones(self.weights[0], self.biases[0]).reshape(s, -1, self.in_dim + 1)
+        hidden = [carry_ones(w, b) for w, b in zip(self.weights[1:-1], self.biases[1:-1])]
+        head = torch.cat([self.weights[-1][..., :out].mT, self.biases[-1][..., :out].mT], dim=2) / e
+        last = head.reshape(s, e, out, -1).transpose(1, 2).reshape(s, out, -1)
+        return first, hidden, last
 
     def member_predictions(self, inputs: torch.Tensor) -> torch.Tensor:
         """Each member's own prediction `(S × E × B × out)` in the data's units (diagnostics and tests)."""
