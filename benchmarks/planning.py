@@ -28,20 +28,29 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import torch
+from mbrl_mujoco.tasks import Task, get_task
 
-from benchmarks._common import Timing, matmul_gflops, peak_memory_mib, print_table, timing
-from mbrl_mujoco.config import CHOICES
-from mbrl_mujoco.profiles import resolve_config
+from benchmarks._common import (
+    Timing,
+    matmul_gflops,
+    peak_memory_mib,
+    print_table,
+    timing,
+)
+from mbrl_mujoco.config import CHOICES, RunConfig
 from mbrl_mujoco.loop import ReplayBuffer, build_model
 from mbrl_mujoco.models import MODEL_NAMES
-from mbrl_mujoco.planning import planner_class
+from mbrl_mujoco.models.base import DynamicsModel
+from mbrl_mujoco.planning import Planner, planner_class
 from mbrl_mujoco.planning.exploration import Explorer
-from mbrl_mujoco.seeding import seed_streams, uniform
+from mbrl_mujoco.profiles import resolve_config
+from mbrl_mujoco.seeding import SeedStreams, seed_streams, uniform
 from mbrl_mujoco.sim import make_sim
-from mbrl_mujoco.tasks import get_task
+from mbrl_mujoco.sim.base import BatchedSim
 
 
 def random_buffer(task, sim, streams, size: int, device, dtype) -> tuple[ReplayBuffer, np.ndarray, np.ndarray]:
@@ -64,25 +73,48 @@ GP_VARIANTS = [f"{k}:{n}" for k in CHOICES["model.gp_kernel"] for n in CHOICES["
 """`kernel:normalize` pairs `--gp-variants` accepts."""
 
 
-def measure(
-    env: str, model_name: str, n_seeds: int, *, repeats: int, budget: float, device: str, gp_variant: str | None = None
-) -> dict:
-    overrides = {"model.train.max_epochs": "1"}
-    if gp_variant is not None:
-        kernel, normalize = gp_variant.split(":")
-        overrides.update({"model.gp_kernel": kernel, "model.gp_normalize": normalize})
+@dataclass
+class Cell:
+    """One cell ready to plan: its model fitted on a full random buffer, its planner, and the last observations
+    `obs (S × obs_dim)` on the model's device. `sim` is still open; the caller closes it."""
+
+    config: RunConfig
+    task: Task
+    streams: list[SeedStreams]
+    sim: BatchedSim
+    model: DynamicsModel
+    planner: Planner
+    obs: torch.Tensor
+
+
+def fitted_cell(env: str, model_name: str, n_seeds: int, *, device: str, overrides: dict | None = None) -> Cell:
+    """The paper profile's cell for `env` × `model_name` at S = `n_seeds`, the model fitted once (one epoch: weights
+    do not change the cost) on a full buffer of random transitions, the simulator's state told to the model."""
+    overrides = {"model.train.max_epochs": "1", **(overrides or {})}
     config = resolve_config(env, model_name, profile="paper", seeds=range(n_seeds), device=device, overrides=overrides)
     task = get_task(env)
     streams = seed_streams(config.seeds, config.device)
     sim = make_sim(task, n_seeds, config.backend)
-    dtype = config.torch_dtype
     model = build_model(config, task, [s.model for s in streams])
-    buffer, obs, physics = random_buffer(task, sim, streams, config.buffer_size, config.device, dtype)
+    buffer, obs, physics = random_buffer(task, sim, streams, config.buffer_size, config.device, config.torch_dtype)
     model.fit(*buffer.training_data())
     planner = planner_class(config.planner.name)(task, model, config.planner, [s.planner for s in streams])
     model.observe_state(physics)
+    obs_t = torch.as_tensor(obs, device=config.device, dtype=config.torch_dtype)
+    return Cell(config, task, list(streams), sim, model, planner, obs_t)
+
+
+def measure(
+    env: str, model_name: str, n_seeds: int, *, repeats: int, budget: float, device: str, gp_variant: str | None = None
+) -> dict:
+    overrides = {}
+    if gp_variant is not None:
+        kernel, normalize = gp_variant.split(":")
+        overrides.update({"model.gp_kernel": kernel, "model.gp_normalize": normalize})
+    cell = fitted_cell(env, model_name, n_seeds, device=device, overrides=overrides)
+    config, task, streams, sim, model, planner, obs_t = (
+        cell.config, cell.task, cell.streams, cell.sim, cell.model, cell.planner, cell.obs)
     explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
-    obs_t = torch.as_tensor(obs, device=config.device, dtype=dtype)
     n, h = config.planner.n_sequences, config.planner.horizon
 
     nobody, everybody = np.zeros(n_seeds, dtype=bool), np.ones(n_seeds, dtype=bool)

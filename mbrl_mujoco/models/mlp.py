@@ -277,27 +277,27 @@ class _StackedMLP(NeuralModel):
         s, n, horizon, act_dim = actions.shape
         self.check_queries(torch.cat([obs, actions[:, 0, 0]], dim=-1)[:, None])
         check_finite("actions", actions)
+        d = self.out_dim
         with torch.no_grad():
             first, hidden, last = self._planning_layers()
+            # Step t's input, feature-major: [state_t, action_t, 1] (S × d+act+1 × N), all H + 1 of them in one
+            # buffer, so that each step writes its prediction where the next step reads its state.
+            inputs = torch.ones(s, horizon + 1, d + act_dim + 1, n, device=self.device, dtype=self.dtype)
+            inputs[:, 0, :d] = obs[:, :, None]
+            inputs[:, :horizon, d:-1] = actions.permute(0, 2, 3, 1)
             x_scaler, y_scaler = self.scalers or (None, None)
-            steps = actions.to(device=self.device, dtype=self.dtype).permute(0, 2, 3, 1)  # (S × H × act × N)
-            ones = torch.ones(s, 1, n, device=self.device, dtype=self.dtype)
-            state = obs.to(device=self.device, dtype=self.dtype)[:, :, None].expand(s, self.out_dim, n)
-            predicted = []
             for t in range(horizon):
-                x = torch.cat([state, steps[:, t]], dim=1)
+                x = inputs[:, t]
                 if x_scaler is not None:
-                    x = (x - x_scaler.mean.mT) / x_scaler.std.mT
-                z = torch.bmm(first, torch.cat([x, ones], dim=1)).relu_()
-                z = z.view(s * self.members, -1, n)
+                    x = torch.cat([(x[:, :-1] - x_scaler.mean.mT) / x_scaler.std.mT, x[:, -1:]], dim=1)
+                z = torch.bmm(first, x).relu_().view(s * self.members, -1, n)
                 for w in hidden:
                     z = torch.bmm(w, z).relu_()
                 delta = torch.bmm(last, z.view(s, -1, n))
                 if y_scaler is not None:
                     delta = delta * y_scaler.std.mT + y_scaler.mean.mT
-                state = state + delta
-                predicted.append(state)
-            return torch.stack(predicted, dim=1).permute(0, 3, 1, 2).contiguous()
+                torch.add(inputs[:, t, :d], delta, out=inputs[:, t + 1, :d])
+            return inputs[:, 1:, :d].permute(0, 3, 1, 2).contiguous()
 
     def _planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
         """The weights of `imagine`, transposed, each with its bias as one more input column that multiplies a row
