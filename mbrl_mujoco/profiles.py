@@ -11,9 +11,22 @@ import os
 from dataclasses import fields, replace
 from typing import Any, Mapping
 
-from mbrl_mujoco.config import (IDENTITY_EXEMPT, PROFILES, ModelConfig, PlannerConfig, RunConfig, TrainConfig,
-                                default_of, override_keys, parse_value, replace_path, resolve_device, set_value,
-                                validate_model, validate_planner)
+from mbrl_mujoco.config import (
+    IDENTITY_EXEMPT,
+    PROFILES,
+    ModelConfig,
+    PlannerConfig,
+    RunConfig,
+    TrainConfig,
+    default_of,
+    override_keys,
+    parse_value,
+    replace_path,
+    resolve_device,
+    set_value,
+    validate_model,
+    validate_planner,
+)
 from mbrl_mujoco.models import MODEL_NAMES, MODELS, model_class
 from mbrl_mujoco.models.mlp import NeuralModel
 from mbrl_mujoco.planning import planner_class
@@ -24,7 +37,8 @@ NN_MODELS = tuple(name for name, cls in MODELS.items() if issubclass(cls, Neural
 """The built-in NN-based models (their class carries its column of the paper's Table 4, `paper_hidden`)."""
 PROFILED_MODELS = MODEL_NAMES
 """The models the profiles size (widths, members, MC passes, the GP's mode, epochs): the built-in ones. Any other
-model, a plugin, gets `ModelConfig`'s defaults under every profile; it reads only the fields it names in `settings`."""
+model, a plugin, gets `ModelConfig`'s defaults with its class's own `profile_defaults` (`own_defaults`); it reads
+only the fields it names in `settings`."""
 
 
 def paper_hidden(env: str, model: str) -> tuple[int, ...]:
@@ -66,14 +80,14 @@ QUICK_MEMBERS = 3
 
 def paper_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig, PlannerConfig, int, int | None]:
     """DESIGN §2 exactly: Table 4 widths, E = 5, T = 20, N = 500, H = 20, ε = 0.01, 50 IG candidates, Table 2
-    episodes, the faithful (unfitted) GP, no standardisation; a plugin model gets ModelConfig's defaults."""
+    episodes, the faithful (unfitted) GP, no standardisation; a plugin model its own (`own_defaults`)."""
     model_cfg = ModelConfig(
         name=model,
         hidden=paper_hidden(env, model),
         members=ENSEMBLE_MEMBERS.get(model, 1),
         mc_samples=20,
         gp_mode="faithful",
-    ) if model in PROFILED_MODELS else ModelConfig(name=model)
+    ) if model in PROFILED_MODELS else own_defaults(model, "paper", env)
     return model_cfg, PlannerConfig(), task_episodes, None
 
 
@@ -88,7 +102,7 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
     - training up to 30 → 15 epochs per episode (patience, batch, lr, validation split unchanged).
 
     ε, the 50 IG candidates, the 2000-transition buffer, delta targets, the faithful GP and the procedure itself
-    are unchanged. A plugin model gets ModelConfig's defaults (the planner's sizes and the episodes as above).
+    are unchanged. A plugin model gets its own (`own_defaults`), with the planner's sizes and the episodes as above.
     """
     episodes, n_sequences, horizon, steps = QUICK_PLAN.get(env, QUICK_PLAN_OTHER)
     layers = 2 if model in NN_MODELS else 0
@@ -99,9 +113,22 @@ def quick_profile(env: str, model: str, task_episodes: int) -> tuple[ModelConfig
         mc_samples=QUICK_MC_SAMPLES,
         gp_mode="faithful",
         train=TrainConfig(max_epochs=QUICK_MAX_EPOCHS),
-    ) if model in PROFILED_MODELS else ModelConfig(name=model)
+    ) if model in PROFILED_MODELS else own_defaults(model, "quick", env)
     planner = PlannerConfig(n_sequences=n_sequences, horizon=horizon)
     return model_cfg, planner, min(episodes, task_episodes), steps
+
+
+def own_defaults(model: str, profile: str, env: str) -> ModelConfig:
+    """The configuration of a plugin model under `profile` on `env`: ModelConfig's defaults with the class's own
+    `profile_defaults`; ValueError naming a field that ModelConfig lacks or the class does not read."""
+    cls = model_class(model)
+    own = dict(cls.profile_defaults(profile, env))
+    known = {f.name for f in fields(ModelConfig)} - {"name"}
+    bad = [key for key in own if key not in known or key not in cls.settings]
+    if bad:
+        raise ValueError(f"{model}.profile_defaults({profile!r}, {env!r}) sets {', '.join(map(repr, bad))}, which "
+                         f"{'are' if len(bad) > 1 else 'is'} not among its settings ({', '.join(cls.settings) or 'none'})")
+    return ModelConfig(name=model, **own)
 
 
 _PROFILE_BUILDERS = {"paper": paper_profile, "quick": quick_profile}

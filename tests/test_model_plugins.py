@@ -9,13 +9,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from mbrl_mujoco.viz.tables import model_label
 
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.config import ModelConfig
-from mbrl_mujoco.profiles import PROFILED_MODELS, paper_profile, quick_profile, resolve_config, uses_setting
-from mbrl_mujoco.models import (ENTRY_POINTS, MODEL_NAMES, MODELS, DynamicsModel, FitReport, Prediction, model_class,
-                                model_names)
-from mbrl_mujoco.viz.tables import model_label
+from mbrl_mujoco.models import (
+    ENTRY_POINTS,
+    MODEL_NAMES,
+    MODELS,
+    DynamicsModel,
+    FitReport,
+    Prediction,
+    model_class,
+    model_names,
+)
+from mbrl_mujoco.models.mlp import DeterministicNN
+from mbrl_mujoco.profiles import (
+    PROFILED_MODELS,
+    paper_profile,
+    quick_profile,
+    resolve_config,
+    uses_setting,
+)
 
 RIDGE = "test_model_plugins:Ridge"
 
@@ -99,6 +114,32 @@ def test_a_plugin_gets_the_dataclass_defaults_under_every_profile():
     config = resolve_config("pendulum", RIDGE, profile="paper", seeds=(0,), device="cpu")
     assert config.model == ModelConfig(name=RIDGE)
     assert not uses_setting(RIDGE, "model.hidden") and uses_setting(RIDGE, "planner.horizon")
+
+
+class WideNN(DeterministicNN):
+    """A network of one's own that sizes itself per profile and task (`profile_defaults`)."""
+
+    label = "Wide NN"
+
+    @classmethod
+    def profile_defaults(cls, profile, env):
+        return {"hidden": (96, 96) if profile == "paper" else (8,), "init": "he_normal" if env == "reacher" else
+                "glorot_uniform"}
+
+
+class BadDefaults(DeterministicNN):
+    @classmethod
+    def profile_defaults(cls, profile, env):
+        return {"members": 3, "hiden": (8,)}  # a field it does not read, and a typo
+
+
+def test_a_plugin_sizes_itself_per_profile_and_task():
+    wide = "test_model_plugins:WideNN"
+    paper = resolve_config("pendulum", wide, profile="paper", seeds=(0,), device="cpu").model
+    quick = resolve_config("reacher", wide, profile="quick", seeds=(0,), device="cpu").model
+    assert (paper.hidden, paper.init, quick.hidden, quick.init) == ((96, 96), "glorot_uniform", (8,), "he_normal")
+    with pytest.raises(ValueError, match=r"sets 'members', 'hiden', which are not among its settings \(hidden,"):
+        resolve_config("pendulum", "test_model_plugins:BadDefaults", profile="paper", seeds=(0,), device="cpu")
 
 
 def test_the_profiles_size_every_built_in_model():

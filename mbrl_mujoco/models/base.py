@@ -58,6 +58,13 @@ class DynamicsModel(abc.ABC):
     """True for a model that predicts only from the simulator's true state (the oracle): it has no `predict`, is
     told the state before each plan (`observe_state`), and is measured through `imagine`."""
 
+    @classmethod
+    def profile_defaults(cls, profile: str, env: str) -> dict:
+        """A model of one's own (a plugin): its `ModelConfig` fields under `profile` ('paper' or 'quick') on task `env`,
+        beyond ModelConfig's defaults, e.g. `{"hidden": (200, 200)}`; only fields it reads (`settings`). None by
+        default. The built-in models are sized by the profiles themselves (`profiles.paper_profile`)."""
+        return {}
+
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "label" not in vars(cls):
