@@ -47,7 +47,7 @@ from mbrl_mujoco.models import MODEL_NAMES
 from mbrl_mujoco.models.base import DynamicsModel
 from mbrl_mujoco.planning import Planner, planner_class
 from mbrl_mujoco.planning.exploration import Explorer
-from mbrl_mujoco.profiles import resolve_config
+from mbrl_mujoco.profiles import resolve_config, uses_setting
 from mbrl_mujoco.seeding import SeedStreams, seed_streams, uniform
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.sim.base import BatchedSim
@@ -90,9 +90,10 @@ class Cell:
 def fitted_cell(env: str, model_name: str, n_seeds: int, *, device: str, overrides: dict | None = None) -> Cell:
     """The paper profile's cell for `env` × `model_name` at S = `n_seeds`, the model fitted once (one epoch: weights
     do not change the cost) on a full buffer of random transitions, the simulator's state told to the model."""
-    overrides = {"model.train.max_epochs": "1", **(overrides or {})}
-    config = resolve_config(env, model_name, profile="paper", seeds=range(n_seeds), device=device, overrides=overrides)
-    task = get_task(env)
+    one_epoch = {"model.train.max_epochs": "1"} if uses_setting(model_name, "model.train.max_epochs") else {}
+    config = resolve_config(env, model_name, profile="paper", seeds=range(n_seeds), device=device,
+                            overrides={**one_epoch, **(overrides or {})})
+    task = get_task(env, **config.task_options)
     streams = seed_streams(config.seeds, config.device)
     sim = make_sim(task, n_seeds, config.backend)
     model = build_model(config, task, [s.model for s in streams])
