@@ -304,7 +304,7 @@ class _StackedMLP(NeuralModel):
         of ones; every hidden layer also has one more output row that carries the ones to the next layer (a zero
         weight row with bias 1, which the ReLU keeps at 1). So a layer is one product, no bias added apart.
         - first `(S × E·(h₁+1) × in+1)`: a seed's members stacked, as their inputs are the same;
-        - hidden `(S·E × h+1 × h'+1)` each;
+        - hidden `(S·E × h'+1 × h+1)` each (outputs × inputs);
         - last `(S × out × E·(h+1))`: the members' hidden units side by side, each member's mean head divided by E,
           so that the product is the member mean."""
         s, e, out = self.n_seeds, self.members, self.out_dim
