@@ -6,12 +6,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from mbrl_mujoco.tasks import ENTRY_POINTS as TASK_ENTRY_POINTS
+from mbrl_mujoco.tasks import task_class
+from mbrl_mujoco.viz import plots
 
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.models import ENTRY_POINTS as MODEL_ENTRY_POINTS
 from mbrl_mujoco.models import model_class
-from mbrl_mujoco.tasks import ENTRY_POINTS as TASK_ENTRY_POINTS
-from mbrl_mujoco.tasks import task_class
+from mbrl_mujoco.results import ResultsStore
+from mbrl_mujoco.statistics import summarize
 from mbrl_mujoco.testing import check_model, check_task
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "mbrl_ridge"
@@ -48,3 +51,9 @@ def test_the_example_runs_through_bench_and_table(tmp_path, capsys):
     assert f"| Model | Pendulum | {POINT_MASS} |" in lines
     returns = next(line for line in lines if line.startswith("| Ridge regression (example) · episodes=2"))
     assert returns.count("±") == 2  # a return on each task
+    assert cli_main(["plot", "--results", str(db), "--out", str(tmp_path / "figs")]) == 0
+    with ResultsStore(db, readonly=True) as store:
+        cells = summarize(store)
+    fig = plots.figure_curves(cells, POINT_MASS, sorted({(c.model, c.variant) for c in cells}))
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()][0].startswith("Ridge regression (example)")
+    assert (tmp_path / "figs" / "curves_mbrl_ridge.point_mass_PointMass.png").is_file()  # a name any disk takes

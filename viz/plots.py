@@ -6,6 +6,7 @@ Input is `mbrl_mujoco.statistics.summarize`'s list of CellSummary. Every figure 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Sequence
 
@@ -222,7 +223,8 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = list(dict.fromkeys(c.row for c in cells))
     written = []
-    figures = [(f"curves_{env}", figure_curves(cells, env, rows)) for env in envs]
+    # A file name any disk takes, also for a task given as module:Class.
+    figures = [(f"curves_{re.sub(r'[^A-Za-z0-9_.-]', '_', env)}", figure_curves(cells, env, rows)) for env in envs]
     if len(envs) > 1:
         figures.append(("curves_all", figure_grid(cells, envs, rows)))
     figures.append(("compute_time", figure_compute(cells, envs, rows)))
