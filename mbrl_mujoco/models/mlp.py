@@ -286,8 +286,9 @@ class _StackedMLP(NeuralModel):
             inputs[:, 0, :d] = obs[:, :, None]
             inputs[:, :horizon, d:-1] = actions.permute(0, 2, 3, 1)
             x_scaler, y_scaler = self.scalers or (None, None)
+            steps, states = inputs.unbind(1), inputs[:, :, :d].unbind(1)  # the views, made once
             for t in range(horizon):
-                x = inputs[:, t]
+                x = steps[t]
                 if x_scaler is not None:
                     x = torch.cat([(x[:, :-1] - x_scaler.mean.mT) / x_scaler.std.mT, x[:, -1:]], dim=1)
                 z = torch.bmm(first, x).relu_().view(s * self.members, -1, n)
@@ -296,7 +297,7 @@ class _StackedMLP(NeuralModel):
                 delta = torch.bmm(last, z.view(s, -1, n))
                 if y_scaler is not None:
                     delta = delta * y_scaler.std.mT + y_scaler.mean.mT
-                torch.add(inputs[:, t, :d], delta, out=inputs[:, t + 1, :d])
+                torch.add(states[t], delta, out=states[t + 1])
             return inputs[:, 1:, :d].permute(0, 3, 1, 2).contiguous()
 
     def _planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
