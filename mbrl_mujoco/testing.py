@@ -25,8 +25,9 @@ The task checks, on short episodes of random actions in the MuJoCo simulator:
   nearest "## Observation (N)" docstring heading says (from the task's class up to the one that sets them);
 - observations: a float64 ndarray `(obs_dim,)` for one state, `(S × obs_dim)` for S stacked states equal to each
   state's own, finite along the episodes;
-- resets: `reset_state` gives finite `(nq,)`, `(nv,)`, the same for the same seed (drawn from the generator
-  passed, no other randomness), so the same seeds and actions give the same episodes;
+- resets: `reset_state` gives finite `(nq,)`, `(nv,)`, the same for the same seed and different ones for
+  different seeds (drawn from the generator passed, no other randomness), so the same seeds and actions give the
+  same episodes and other seeds other ones;
 - the reward, on the episodes' observations and on perturbed ones (a model's predictions are off the
   simulator's manifold): `reward_terms` a non-empty dict of finite terms shaped like the batch, summing to
   `reward`; the batched reward `(2 × T × S)`, as the planner calls it, equal to the reward of each sample alone
@@ -220,6 +221,11 @@ def _check_episodes(task, what: str) -> tuple[np.ndarray, np.ndarray]:
         assert np.isfinite(qpos).all() and np.isfinite(qvel).all(), f"{what}: reset_state gave a non-finite state"
         assert np.array_equal(qpos, again[0]) and np.array_equal(qvel, again[1]), (
             f"{what}: reset_state must give the same state for the same seed (draw only from the generator passed)")
+        if singles:  # the seeds differ: a reset that ignores its generator gives every seed one episode
+            other = task.reset_state(np.random.default_rng(TASK_SEEDS[0]))
+            assert not (np.array_equal(qpos, other[0]) and np.array_equal(qvel, other[1])), (
+                f"{what}: reset_state gives seeds {TASK_SEEDS[0]} and {seed} the same state: it must draw its "
+                f"reset noise from the generator passed")
         data = mujoco.MjData(model)
         data.qpos[:], data.qvel[:] = qpos, qvel
         mujoco.mj_forward(model, data)

@@ -91,6 +91,11 @@ class DrawsFromNumpysGlobalStream(Pendulum):
         return np.random.uniform(-np.pi, np.pi, 1), np.random.uniform(-1, 1, 1)
 
 
+class IgnoresItsGenerator(Pendulum):
+    def reset_state(self, rng):
+        return np.array([np.pi]), np.zeros(1)  # every seed starts hanging still
+
+
 class IndexesTheFirstAxis(Pendulum):
     """Indexes the observation as `obs[:, i]`, which works on the loop's (S × obs_dim) and nothing else."""
 
@@ -128,6 +133,7 @@ class NoEpisodes(Pendulum):
     ("DocumentsAnotherLayout", "DocumentsAnotherLayout's docstring documents 4 observations, obs_names has 3"),
     ("ShadowsTheLayout", "task.obs.names must be 2, its index"),
     ("DrawsFromNumpysGlobalStream", "reset_state must give the same state for the same seed"),
+    ("IgnoresItsGenerator", "gives seeds 0 and 1 the same state"),
     ("IndexesTheFirstAxis", r"reward_terms\['speed'\] must be float64 \(2, 20, 3\)"),
     ("NormalisesOverTheBatch", "the batched reward must be each sample's alone"),
     ("ComputesInFloat32", "must be float64"),
