@@ -330,8 +330,9 @@ def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, 
     return estimate
 
 
-# What a unit of each cell's work costs on one core, measured on the development machine (2 cores, one 512² float32
-# product at 55 GFLOP/s on one thread) from the paper store's timings (`runs.time_planning`, `time_training`).
+# What a unit of each cell's work costs on one core, fitted to the paper store's timings (`runs.time_planning`,
+# `time_training`) on the development machine (2 cores; a 512² float32 product at 55–135 GFLOP/s on one thread,
+# depending on what shares it).
 FLOP_S = 1 / 3e10
 """Seconds per FLOP of a network's dense layers at the sizes the planner and the training use."""
 MODEL_CALL_S = 4e-4
@@ -346,8 +347,8 @@ SIM_STEP_S = 9e-7
 
 def cost_estimate(config: RunConfig) -> float:
     """Core-seconds the cell `config` will take on one core (0.3 to 3 times the time each cell of the committed
-    stores took): its planning (H model calls a step, on every step of every episode but the first, random one) and its
-    training (up to max_epochs over the buffer after every episode), from the constants above."""
+    stores took): its planning (H model calls a step, on every step of every episode but the first, random one)
+    and its training (up to max_epochs over the buffer after every episode), from the constants above."""
     task = get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
     steps = config.episode_steps or task.horizon
