@@ -61,7 +61,7 @@ class DynamicsModel(abc.ABC):
     @classmethod
     def profile_defaults(cls, profile: str, env: str) -> dict:
         """A model of one's own (a plugin): its `ModelConfig` fields under `profile` ('paper' or 'quick') on task `env`,
-        beyond ModelConfig's defaults, e.g. `{"hidden": (200, 200)}`; only fields it reads (`settings`). None by
+        beyond ModelConfig's defaults, e.g. `{"hidden": (200, 200)}`; only fields it reads (`settings`). No fields by
         default. The built-in models are sized by the profiles themselves (`profiles.paper_profile`)."""
         return {}
 
