@@ -405,12 +405,17 @@ class ResultsStore:
     def close(self) -> None:
         if not self.readonly:
             # Back to a rollback journal: the closed file is then self-contained, and readers that cannot create
-            # WAL's shared-memory file (a read-only folder) can still open it. Fails harmlessly while others read.
+            # WAL's shared-memory file (a read-only folder) can still open it. While another process holds the
+            # store that is refused, so copy the log into the file instead: what this process wrote is then in
+            # the file itself (for a copy or a commit of it), not only in the log the others keep open.
+            self._conn.execute("PRAGMA busy_timeout = 1000")  # do not wait long on a reader at exit
             try:
-                self._conn.execute("PRAGMA busy_timeout = 1000")  # do not wait long on a reader at exit
                 self._conn.execute("PRAGMA journal_mode = DELETE")
             except sqlite3.Error:
-                pass
+                try:
+                    self._conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
+                except sqlite3.Error:
+                    pass
         self._conn.close()
 
     def __enter__(self) -> ResultsStore:

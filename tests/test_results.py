@@ -39,6 +39,26 @@ def test_a_new_store_carries_its_schema_version(tmp_path):
     ResultsStore(path).close()  # reopening our own store is fine
 
 
+def test_a_store_closed_while_another_process_holds_it_leaves_its_runs_in_the_file(tmp_path, config):
+    # Two benches share a store. The one that finishes cannot turn the journal back (the other holds the file), but
+    # what it wrote must be in the file itself, where a copy or a commit of the file alone finds it.
+    path = tmp_path / "r.db"
+    other = ResultsStore(path)
+    StoreWriter(other, config_to_dict(config), config.seeds).on_run_start(config_to_dict(config), list(config.seeds))
+    with ResultsStore(path) as store:
+        writer = StoreWriter(store, config_to_dict(config), config.seeds)
+        writer.on_run_start(config_to_dict(config), list(config.seeds))
+        writer.on_episode(event(0))
+        writer.on_run_end(None)
+    copy = tmp_path / "copy.db"
+    copy.write_bytes(path.read_bytes())  # the file alone, without the log beside it
+    with sqlite3.connect(copy) as conn:
+        assert conn.execute("SELECT status FROM runs ORDER BY id").fetchall() == [("running",), ("done",)]
+        assert conn.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] == len(SEEDS)
+    conn.close()
+    other.close()
+
+
 def test_writer_records_the_run_and_each_episode(tmp_path, config):
     path = tmp_path / "r.db"
     with ResultsStore(path) as store:
