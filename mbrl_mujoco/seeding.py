@@ -67,5 +67,7 @@ def uniform(
 ) -> torch.Tensor:
     """Samples `(S × *shape)` uniform in the box [low, high] (the last axis of `shape` is the box's), row k from
     `generators[k]`. The one loop over seeds of every draw in the loop; the rest is batched."""
-    u = torch.stack([torch.rand(shape, generator=g, device=low.device, dtype=low.dtype) for g in generators])
-    return low + (high - low) * u
+    u = torch.empty(len(generators), *shape, device=low.device, dtype=low.dtype)
+    for row, g in zip(u, generators):
+        torch.rand(shape, generator=g, out=row)
+    return u.mul_(high - low).add_(low)  # low + (high − low) · u, in place

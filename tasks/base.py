@@ -119,8 +119,9 @@ class Task(abc.ABC):
         """The paper's reward, term by term, each `[...]` for `obs [..., obs_dim]`, `act [..., act_dim]`."""
 
     def reward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        """The paper's Table 3 reward r(s_t, a_t), `[...]`: the sum of `reward_terms`."""
-        return sum(self.reward_terms(obs, act).values())
+        """The paper's Table 3 reward r(s_t, a_t), `[...]`: the sum of `reward_terms`, in their order."""
+        first, *rest = self.reward_terms(obs, act).values()
+        return sum(rest, first)  # from the first term, not from 0: one pass less at every plan
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, variant={self.variant!r})"

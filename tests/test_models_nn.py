@@ -11,6 +11,7 @@ import torch
 
 from mbrl_mujoco.config import ModelConfig, TrainConfig
 from mbrl_mujoco.models import DynamicsModel, model_class
+from mbrl_mujoco.models.base import check_finite
 from mbrl_mujoco.models.mlp import HE_NORMAL_STD_CORRECTION
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.tasks import get_task
@@ -568,7 +569,25 @@ def test_the_planners_imagine_predicts_what_predict_does(name, standardize):
     assert fast.shape == (2, 200, 15, 3) and fast.dtype == F64
     torch.testing.assert_close(fast, slow, rtol=1e-12, atol=1e-12)
     assert torch.equal(score(task, obs, actions, fast).argmax(1), score(task, obs, actions, slow).argmax(1))
+    # The layers are kept between calls, and made again when the weights or the scalers change.
+    model.fit(x, 0.5 * torch.cos(x[..., :3]) - 0.2)
+    with torch.no_grad():
+        model.parameters()[0].mul_(1.5)  # in place, as an optimiser step
+    torch.testing.assert_close(model.imagine(obs, actions), DynamicsModel.imagine(model, obs, actions),
+                               rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="NaN or infinite"):
         model.imagine(obs, actions.clone().index_fill_(1, torch.tensor([7]), float("nan")))
     with pytest.raises(ValueError, match="shape"):
         model.imagine(obs[:, :2], actions)
+
+
+
+@pytest.mark.parametrize("bad", [[float("nan")], [float("inf")], [-float("inf")], [float("inf"), -float("inf")]])
+def test_check_finite_finds_bad_values_and_passes_finite_values_whose_sum_overflows(bad):
+    huge = torch.full((4, 5), 3e38, dtype=torch.float32)  # finite, but their float32 sum is infinite
+    check_finite("huge", huge)
+    check_finite("empty", torch.empty(0, 3))
+    huge.view(-1)[[3, 11][:len(bad)]] = torch.tensor(bad)
+    for array in (huge, torch.tensor([1.0, *bad])):
+        with pytest.raises(ValueError, match="queries contains NaN or infinite values"):
+            check_finite("queries", array)

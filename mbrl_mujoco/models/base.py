@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple, Sequence
 
@@ -36,8 +37,13 @@ class ModelDiverged(RuntimeError):
 
 def check_finite(name: str, array: torch.Tensor | np.ndarray) -> None:
     """Raise ValueError naming `name` if `array` holds NaN or infinite values."""
-    finite = torch.isfinite(array).all() if isinstance(array, torch.Tensor) else np.isfinite(array).all()
-    if not bool(finite):
+    if isinstance(array, torch.Tensor):
+        # A finite sum has finite terms (a NaN or an infinity survives a sum), and one reduction is cheap where
+        # it runs at every plan; only a sum that overflows needs the element-wise look.
+        finite = math.isfinite(array.sum()) or bool(torch.isfinite(array).all())
+    else:
+        finite = np.isfinite(array).all()
+    if not finite:
         raise ValueError(f"{name} contains NaN or infinite values; it must be finite")
 
 
@@ -112,6 +118,17 @@ class DynamicsModel(abc.ABC):
         if inputs.dim() != 3 or inputs.shape[0] != self.n_seeds or inputs.shape[2] != self.in_dim:
             raise ValueError(f"queries must have shape (S={self.n_seeds} × B × {self.in_dim}), got {tuple(inputs.shape)}")
         check_finite("queries", inputs)
+
+    def check_rollout(self, obs: torch.Tensor, actions: torch.Tensor) -> None:
+        """Raise ValueError unless `imagine`'s `obs (S × obs_dim)` and `actions (S × N × H × act_dim)` have those
+        shapes and are finite (for an `imagine` that checks once rather than at every step)."""
+        act_dim = self.in_dim - self.out_dim
+        if obs.shape != (self.n_seeds, self.out_dim) or actions.dim() != 4 or (
+                actions.shape[0], actions.shape[3]) != (self.n_seeds, act_dim):
+            raise ValueError(f"imagine needs obs (S={self.n_seeds} × {self.out_dim}) and actions (S × N × H × {act_dim}), "
+                             f"got shapes {tuple(obs.shape)} and {tuple(actions.shape)}")
+        check_finite("obs", obs)
+        check_finite("actions", actions)
 
     @classmethod
     def for_task(cls, task: Task, **kwargs) -> DynamicsModel:

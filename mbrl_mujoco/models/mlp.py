@@ -31,7 +31,7 @@ from typing import ClassVar, Mapping, Sequence
 
 import torch
 
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_finite
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.models.training import make_optimizer, train
 
@@ -225,6 +225,8 @@ class _StackedMLP(NeuralModel):
         super().__init__(**kwargs)
         self.sizes = layer_sizes(self.in_dim, self.config.hidden, self.heads * self.out_dim)
         self.weights, self.biases = self.initial_parameters()
+        self._planning = None
+        """`planning_layers`' last result, with what it was made from (the scalers and parameters, their versions)."""
         if not self.config.output_bias:
             self.biases[-1] = torch.zeros_like(self.biases[-1], requires_grad=False)
 
@@ -271,43 +273,52 @@ class _StackedMLP(NeuralModel):
 
     def imagine(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """`DynamicsModel.imagine` (the member mean fed back, H predictions), computed the planner's way
-        (`_planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the N sequences with its bias
-        inside. Equal to the row-major `predict` path up to summation order; inputs are checked once, not at every
-        step."""
+        (`planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the N sequences with its bias
+        (and any standardisation) inside, written into buffers made once per call. Equal to the row-major
+        `predict` path up to summation order; inputs are checked once, not at every step."""
         s, n, horizon, act_dim = actions.shape
-        self.check_queries(torch.cat([obs, actions[:, 0, 0]], dim=-1)[:, None])
-        check_finite("actions", actions)
+        self.check_rollout(obs, actions)
         d = self.out_dim
         with torch.no_grad():
-            first, hidden, last = self._planning_layers()
+            first, hidden, last = self.planning_layers()
             # Step t's input, feature-major: [state_t, action_t, 1] (S × d+act+1 × N), all H + 1 of them in one
             # buffer, so that each step writes its prediction where the next step reads its state.
             inputs = torch.ones(s, horizon + 1, d + act_dim + 1, n, device=self.device, dtype=self.dtype)
             inputs[:, 0, :d] = obs[:, :, None]
             inputs[:, :horizon, d:-1] = actions.permute(0, 2, 3, 1)
-            x_scaler, y_scaler = self.scalers or (None, None)
             steps, states = inputs.unbind(1), inputs[:, :, :d].unbind(1)  # the views, made once
+            # Each layer's activations, every member's rows `(S·E × h+1 × N)`; the first layer writes a seed's
+            # members as one block, the last reads them side by side.
+            first_out = torch.empty(s, first.shape[1], n, device=self.device, dtype=self.dtype)
+            activations = [first_out.view(s * self.members, -1, n)]
+            activations += [torch.empty(s * self.members, w.shape[1], n, device=self.device, dtype=self.dtype)
+                            for w in hidden]
+            last_in = activations[-1].view(s, -1, n)
             for t in range(horizon):
-                x = steps[t]
-                if x_scaler is not None:
-                    x = torch.cat([(x[:, :-1] - x_scaler.mean.mT) / x_scaler.std.mT, x[:, -1:]], dim=1)
-                z = torch.bmm(first, x).relu_().view(s * self.members, -1, n)
-                for w in hidden:
-                    z = torch.bmm(w, z).relu_()
-                delta = torch.bmm(last, z.view(s, -1, n))
-                if y_scaler is not None:
-                    delta = delta * y_scaler.std.mT + y_scaler.mean.mT
-                torch.add(states[t], delta, out=states[t + 1])
+                torch.bmm(first, steps[t], out=first_out).relu_()
+                for w, x, z in zip(hidden, activations, activations[1:]):
+                    torch.bmm(w, x, out=z).relu_()
+                torch.baddbmm(states[t], last, last_in, out=states[t + 1])  # s_{t+1} = s_t + Δ
             return inputs[:, 1:, :d].permute(0, 3, 1, 2).contiguous()
 
-    def _planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
+    def planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
         """The weights of `imagine`, transposed, each with its bias as one more input column that multiplies a row
         of ones; every hidden layer also has one more output row that carries the ones to the next layer (a zero
         weight row with bias 1, which the ReLU keeps at 1). So a layer is one product, no bias added apart.
         - first `(S × E·(h₁+1) × in+1)`: a seed's members stacked, as their inputs are the same;
         - hidden `(S·E × h'+1 × h+1)` each (outputs × inputs);
         - last `(S × out × E·(h+1))`: the members' hidden units side by side, each member's mean head divided by E,
-          so that the product is the member mean."""
+          so that the product is the member mean.
+        Standardisation, when on, is folded in: the first layer takes the inputs in the data's units, the last
+        gives the change in the data's units. Made once per set of weights: kept until a parameter changes in
+        place (training) or the scalers are refitted."""
+        made_from = (self.scalers, *self.weights, *self.biases)
+        key = [id(x) for x in made_from] + [p._version for p in made_from[1:]]
+        if self._planning is None or self._planning[0] != key:
+            self._planning = key, made_from, self._fold_layers()  # holding made_from keeps its ids its own
+        return self._planning[2]
+
+    def _fold_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
         s, e, out = self.n_seeds, self.members, self.out_dim
 
         def carry_ones(w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:  # (P × in × h), (P × 1 × h) → (P × h+1 × in+1)
@@ -316,10 +327,19 @@ class _StackedMLP(NeuralModel):
             row[:, 0, -1] = 1
             return torch.cat([top, row], dim=1)
 
-        first = carry_ones(self.weights[0], self.biases[0]).reshape(s, -1, self.in_dim + 1)
-        hidden = [carry_ones(w, b) for w, b in zip(self.weights[1:-1], self.biases[1:-1])]
-        head = torch.cat([self.weights[-1][..., :out].mT, self.biases[-1][..., :out].mT], dim=2) / e
-        last = head.reshape(s, e, out, -1).transpose(1, 2).reshape(s, out, -1)
+        with torch.no_grad():
+            w0, b0 = self.weights[0], self.biases[0]
+            w_last, b_last = self.weights[-1][..., :out], self.biases[-1][..., :out]
+            if self.scalers is not None:  # per seed, so repeated for its members
+                x_mean, x_std, y_mean, y_std = (t.repeat_interleave(e, dim=0)
+                                                for scaler in self.scalers for t in (scaler.mean, scaler.std))
+                w0 = w0 / x_std.mT
+                b0 = b0 - (x_mean / x_std) @ self.weights[0]
+                w_last, b_last = w_last * y_std, b_last * y_std + y_mean
+            first = carry_ones(w0, b0).reshape(s, -1, self.in_dim + 1)
+            hidden = [carry_ones(w, b) for w, b in zip(self.weights[1:-1], self.biases[1:-1])]
+            head = torch.cat([w_last.mT, b_last.mT], dim=2) / e
+            last = head.reshape(s, e, out, -1).transpose(1, 2).reshape(s, out, -1)
         return first, hidden, last
 
     def member_predictions(self, inputs: torch.Tensor) -> torch.Tensor:

@@ -152,11 +152,7 @@ class ProbabilisticEnsemble(_Ensemble):
     def imagine_ts_inf(self, obs: torch.Tensor, actions: torch.Tensor, members: torch.Tensor | None = None) -> torch.Tensor:
         """TS-∞ rollouts `(S × N × H × obs_dim)`: sequence n of seed s propagated by member `members[s, n]`'s mean;
         `members (S × N)` is drawn now (`draw_members`) unless given."""
-        act_dim = self.in_dim - self.out_dim
-        good_actions = actions.dim() == 4 and actions.shape[0] == self.n_seeds and actions.shape[3] == act_dim
-        if obs.shape != (self.n_seeds, self.out_dim) or not good_actions:
-            raise ValueError(f"imagine needs obs (S={self.n_seeds} × {self.out_dim}) and actions (S × N × H × {act_dim}), "
-                             f"got {tuple(obs.shape)} and {tuple(actions.shape)}")
+        self.check_rollout(obs, actions)
         n, horizon = actions.shape[1], actions.shape[2]
         members = self.draw_members(n) if members is None else members
         pick = members.to(self.device)[:, None, :, None].expand(-1, 1, -1, self.out_dim)
