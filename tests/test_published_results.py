@@ -3,46 +3,30 @@ and the README quotes the generated tables (the quick returns, the comparison wi
 
 from __future__ import annotations
 
-import contextlib
-import io
+import importlib.util
 from pathlib import Path
 
 import pytest
 
-from mbrl_mujoco.cli import main as cli_main
-
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = REPO / "results"
-PUBLISHED = [  # (folder, profile, file, extra table options), as in results/README.md
-    ("quick", "quick", "table.md", []),
-    ("quick", "quick", "table.json", ["--format", "json"]),
-    ("paper", "paper", "table.md", []),
-    ("paper", "paper", "table.json", ["--format", "json"]),
-    ("paper", "paper", "comparison.md", ["--against-paper"]),
-    ("planners", "quick", "table_quick.md", []),
-    ("planners", "paper", "table_paper.md", []),
-]
-
-
-def table(folder: str, profile: str, *extra: str) -> str:
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-        assert cli_main(["table", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), *extra]) == 0
-    return out.getvalue()
+_spec = importlib.util.spec_from_file_location("publish", RESULTS / "publish.py")
+publish = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(publish)
+PUBLISHED, table, table_rows = publish.PUBLISHED, publish.table, publish.table_rows
 
 
 @pytest.mark.parametrize("folder, profile, name, extra", PUBLISHED, ids=[f"{f}/{n}" for f, _, n, _ in PUBLISHED])
 def test_committed_tables_are_the_table_command_on_the_committed_store(folder, profile, name, extra):
     assert (RESULTS / folder / name).read_text() == table(folder, profile, *extra), (
-        f"results/{folder}/{name} is not what `table` gives on the committed store; regenerate it with the "
-        "commands in results/README.md")
+        f"results/{folder}/{name} is not what `table` gives on the committed store; regenerate it with "
+        "`python results/publish.py`")
 
 
-def table_rows(text: str, title: str | None = None) -> list[str]:
-    """The rows of every markdown table in `text`, or of the one whose heading starts with `title`."""
-    if title is not None:
-        text = text.split(f"### {title}")[1].split("\n### ")[0]
-    return [line for line in text.splitlines() if line.startswith("| ")]
+def test_readme_blocks_are_rebuilt_from_the_published_files():
+    readme = (REPO / "README.md").read_text()
+    assert publish.readme_blocks(readme) == readme, (
+        "README.md's generated blocks are not the published tables' rows; run `python results/publish.py`")
 
 
 def test_readme_quotes_the_generated_tables():

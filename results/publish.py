@@ -1,0 +1,92 @@
+"""Regenerate every published file from the committed stores, and the README's generated blocks from those files.
+
+    python results/publish.py            # from the repository root, no bench running on the stores
+
+The tables come from `mbrl-mujoco table` on each store (the list `PUBLISHED`, which the tests check against the
+committed files), the figures from `mbrl-mujoco plot`, and the README's blocks between `<!-- NAME: begin` and
+`<!-- NAME: end -->` from rows of the regenerated tables, so that no number in them is typed by hand.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+
+from mbrl_mujoco.cli import main as cli_main
+
+REPO = Path(__file__).resolve().parent.parent
+RESULTS = REPO / "results"
+
+PUBLISHED = [  # (folder, profile, file, extra table options)
+    ("quick", "quick", "table.md", []),
+    ("quick", "quick", "table.json", ["--format", "json"]),
+    ("paper", "paper", "table.md", []),
+    ("paper", "paper", "table.json", ["--format", "json"]),
+    ("paper", "paper", "comparison.md", ["--against-paper"]),
+    ("planners", "quick", "table_quick.md", []),
+    ("planners", "paper", "table_paper.md", []),
+]
+PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): curves, compute time, aggregate
+
+
+def table(folder: str, profile: str, *extra: str) -> str:
+    """What `mbrl-mujoco table --profile PROFILE --results results/FOLDER/results.db EXTRA…` prints."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        status = cli_main(["table", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), *extra])
+    if status != 0:
+        raise SystemExit(f"table of results/{folder} failed with status {status}")
+    return out.getvalue()
+
+
+def table_rows(text: str, title: str | None = None) -> list[str]:
+    """The rows of every markdown table in `text`, or of the one whose heading starts with `title`."""
+    if title is not None:
+        text = text.split(f"### {title}")[1].split("\n### ")[0]
+    return [line for line in text.splitlines() if line.startswith("| ")]
+
+
+def replace_block(readme: str, name: str, lines: list[str]) -> str:
+    """`readme` with the lines between its `<!-- NAME: begin…-->` and `<!-- NAME: end -->` markers replaced."""
+    begin, end = f"<!-- {name}: begin", f"<!-- {name}: end -->"
+    start = readme.index(begin)
+    start = readme.index("\n", start) + 1  # the begin marker's line stays as it is
+    stop = readme.index(end)
+    return readme[:start] + "\n".join(lines) + "\n" + readme[stop:]
+
+
+def readme_blocks(readme: str) -> str:
+    """The README with its generated blocks rebuilt from the published files."""
+    paper = RESULTS / "paper"
+    comparison, paper_table = (paper / "comparison.md").read_text(), (paper / "table.md").read_text()
+    readme = replace_block(readme, "paper tables", [
+        *table_rows(comparison, "Returns beside the paper's Table 1"), "",
+        ("Ranks by mean return (1 = best), ours / the paper's; ours appear once all five models of a variant have "
+         "run on a task:"), "",
+        *table_rows(comparison, "Ranking of the five models"), "",
+        ("Compute time of each cell (wall-clock on one core, its five seeds together, or the sum of its runs where "
+         "marked)"), "and its ratio to det_nn on the task (of the same variant where it ran):", "",
+        *table_rows(paper_table, "Compute time (profile paper"), "",
+    ])
+    return replace_block(readme, "planners paper", [
+        "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:", "",
+        *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), "",
+    ])
+
+
+def main() -> None:
+    for folder, profile, name, extra in PUBLISHED:
+        (RESULTS / folder / name).write_text(table(folder, profile, *extra))
+        print(f"wrote results/{folder}/{name}")
+    for folder, profile in PLOTTED:
+        store, out = str(RESULTS / folder / "results.db"), str(RESULTS / folder)
+        if cli_main(["plot", "--profile", profile, "--results", store, "--out", out]) != 0:
+            raise SystemExit(f"plot of results/{folder} failed")
+    readme = REPO / "README.md"
+    readme.write_text(readme_blocks(readme.read_text()))
+    print("rebuilt README.md's generated blocks")
+
+
+if __name__ == "__main__":
+    main()
