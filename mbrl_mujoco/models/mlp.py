@@ -233,7 +233,7 @@ class _StackedMLP(NeuralModel):
         self.sizes = layer_sizes(self.in_dim, self.config.hidden, self.heads * self.out_dim)
         self.weights, self.biases = self.initial_parameters()
         self._planning = None
-        """`planning_layers`' last result, with what it was made from (the scalers and parameters, their versions)."""
+        """`_planning_layers`' last result, with what it was made from (the scalers and parameters, their versions)."""
         if not self.config.output_bias:
             self.biases[-1] = torch.zeros_like(self.biases[-1], requires_grad=False)
 
@@ -280,13 +280,13 @@ class _StackedMLP(NeuralModel):
 
     def imagine(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """`DynamicsModel.imagine` (the member mean fed back, H predictions), computed the planner's way
-        (`planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the sequences with its bias (and
+        (`_planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the sequences with its bias (and
         any standardisation) inside, written into buffers made once per call. Equal to the row-major `predict`
         path up to summation order; inputs are checked once, not at every step. The sequences go through in
         blocks whose activations fit `ROLLOUT_BLOCK_BYTES` (the same numbers as in one block)."""
         self.check_rollout(obs, actions)
         with torch.no_grad():
-            layers = self.planning_layers()
+            layers = self._planning_layers()
             widest = max(w.shape[0] * w.shape[1] for w in (layers[0], *layers[1])) * actions.element_size()
             blocks = actions.tensor_split(math.ceil(widest * actions.shape[1] / ROLLOUT_BLOCK_BYTES), dim=1)
             rollouts = [self._rollout(obs, block, *layers) for block in blocks]
@@ -316,7 +316,7 @@ class _StackedMLP(NeuralModel):
             torch.baddbmm(states[t], last, last_in, out=states[t + 1])  # s_{t+1} = s_t + Δ
         return inputs[:, 1:, :d].permute(0, 3, 1, 2).contiguous()
 
-    def planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
+    def _planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
         """The weights of `imagine`, transposed, each with its bias as one more input column that multiplies a row
         of ones; every hidden layer also has one more output row that carries the ones to the next layer (a zero
         weight row with bias 1, which the ReLU keeps at 1). So a layer is one product, no bias added apart.
