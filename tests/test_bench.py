@@ -397,6 +397,29 @@ def test_progress_counts_cells_and_estimates_from_the_episodes_left(monkeypatch)
     ]
 
 
+def test_progress_without_a_terminal_says_how_far_a_long_cell_is(monkeypatch):
+    """A log gets a line with the episodes done once LINE_EVERY_S has passed since the last line, not at every
+    episode."""
+    import io
+    from types import SimpleNamespace
+
+    from mbrl_mujoco.commands import bench
+
+    now = [0.0]
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: now[0])
+    cell = SimpleNamespace(label="reacher/concrete_dropout", episodes=50)
+    stream = io.StringIO()
+    progress = bench.GridProgress(SimpleNamespace(to_run=[cell], done=[], taken=[]), stream=stream)
+    progress.cell_started(cell)
+    for episode in range(1, 26):
+        now[0] = 100.0 * episode  # an episode every 100 s: a line after episodes 6, 12, 18 and 24
+        progress.episode_done(cell)
+    progress.close()
+    assert stream.getvalue().splitlines()[2:] == [
+        f"[0 done, 1 running, 0 left, ETA {bench._duration(100.0 * (50 - k))}] {k} of 50 episodes" for k in (6, 12, 18, 24)
+    ]
+
+
 def test_parse_names():
     assert parse_names("all", TASK_NAMES, "task") == list(TASK_NAMES)
     assert parse_names(" reacher , pendulum,reacher", TASK_NAMES, "task") == ["reacher", "pendulum"]

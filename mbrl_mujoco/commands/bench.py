@@ -197,8 +197,12 @@ def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
 class GridProgress:
     """Cells done, running and left, with an estimate of the time remaining from the episodes still to run.
 
-    A tqdm bar over episodes on a terminal; plain lines (one per cell started and ended) otherwise, e.g. in logs.
+    A tqdm bar over episodes on a terminal; plain lines otherwise, e.g. in logs: one per cell started and ended,
+    and one with the episodes done at most every `LINE_EVERY_S` while cells run (a paper-profile cell can take
+    hours).
     """
+
+    LINE_EVERY_S = 600.0
 
     def __init__(self, plan, stream=sys.stderr):
         from tqdm import tqdm
@@ -210,7 +214,7 @@ class GridProgress:
         self.failed = 0
         self.total_episodes = sum(cell.episodes for cell in plan.to_run)
         self.episodes_done = 0
-        self.t0 = time.perf_counter()
+        self.t0 = self.last_line = time.perf_counter()
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.bar = tqdm(total=self.total_episodes, unit="episode", file=stream, disable=not self.tty,
                         dynamic_ncols=True, smoothing=0.05)
@@ -230,6 +234,7 @@ class GridProgress:
         return _duration(elapsed / self.episodes_done * (self.total_episodes - self.episodes_done))
 
     def _line(self, text: str) -> None:
+        self.last_line = time.perf_counter()
         if self.tty:
             self.bar.write(text, file=self.stream)
         else:
@@ -251,6 +256,8 @@ class GridProgress:
         self.episodes_done += 1
         self.bar.update(1)
         self.bar.set_postfix_str(self._status(), refresh=False)
+        if not self.tty and time.perf_counter() - self.last_line >= self.LINE_EVERY_S:
+            self._line(f"[{self._status()}] {self.episodes_done} of {self.total_episodes} episodes")
 
     def cell_ended(self, cell, outcome) -> None:
         self.running -= 1

@@ -13,8 +13,12 @@ TASKS=${*:-pendulum inverted_pendulum reacher inverted_double_pendulum}
 STORE=results/paper/results.db
 YES=$($MBRL bench --help | grep -q -- --yes && echo --yes)  # the campaign's cells are long by design
 run() {  # run ENV MODEL SEEDS: one bench run, then commit the store if a cell ran (opening alone rewrites its header)
-    $MBRL bench $YES --profile paper --workers 1 --threads 1 --results "$STORE" --envs "$1" --models "$2" --seeds "$3" \
-        | tee /dev/stderr | grep -q "^bench: [1-9][0-9]* cells run" || return 0
+    # (its summary is kept and echoed, not tee'd to /dev/stderr: reopening a log file there truncates it)
+    local summary
+    summary=$($MBRL bench $YES --profile paper --workers 1 --threads 1 --results "$STORE" --envs "$1" --models "$2" \
+        --seeds "$3")
+    printf '%s\n' "$summary"
+    grep -q "^bench: [1-9][0-9]* cells run" <<< "$summary" || return 0
     for _ in 1 2 3 4 5; do
         git diff --quiet -- "$STORE" && return 0
         git commit -q -m "results/paper: $1/$2 seeds $3 (faithful)" -- "$STORE" && return 0
