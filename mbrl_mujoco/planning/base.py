@@ -86,14 +86,15 @@ class Planner(abc.ABC):
         ordered by the planner: entry 0 the chosen one, the next `n_runners_up` the candidates it shows beside it."""
         k = self.config.n_runners_up + 1
         epistemic = self.epistemic_along(obs, actions[:, 0], predicted[:, 0]) if uncertainty else None
-        return Plan(
-            actions=host(actions[:, 0]),
-            predicted=host(predicted[:, 0]),
+        actions, predicted, returns = (host(x[:, :k]) for x in (actions, predicted, returns))
+        return Plan(  # one copy to the host per tensor, then views of it
+            actions=actions[:, 0],
+            predicted=predicted[:, 0],
             epistemic=None if epistemic is None else host(epistemic),
-            planned_return=host(returns[:, 0]),
-            candidate_actions=host(actions[:, 1:k]),
-            candidate_predicted=host(predicted[:, 1:k]),
-            candidate_returns=host(returns[:, 1:k]),
+            planned_return=returns[:, 0],
+            candidate_actions=actions[:, 1:],
+            candidate_predicted=predicted[:, 1:],
+            candidate_returns=returns[:, 1:],
         )
 
     def epistemic_along(self, obs: torch.Tensor, actions: torch.Tensor, predicted: torch.Tensor) -> torch.Tensor | None:
