@@ -240,6 +240,16 @@ def test_the_table_section_renders_its_numbers_in_markdown_json_and_csv(store_pa
     assert "Aggregate over tasks" in latex and "\\textbf{IQM [95 \\% CI]}" in latex
 
 
+def test_the_bold_iqm_is_among_the_rows_of_the_most_tasks(tmp_path):
+    # An ensemble that ran the pendulum alone, and well, is not the best over the two tasks.
+    known = {k: v for k, v in KNOWN.items() if k != ("reacher", "det_ensemble")}
+    section = table(fill(tmp_path / "k.db", known), "markdown").split("### Aggregate over tasks")[1].split("###")[0]
+    rows = {line.split(" | ")[0][2:]: line for line in section.splitlines() if line.startswith("| Det")}
+    assert "| 1 |" in rows["Deterministic Ensemble"] and "**" not in rows["Deterministic Ensemble"]
+    assert "| 2 | **" in rows["Deterministic NN"]
+    assert "among the rows counted on the most tasks" in section
+
+
 def test_a_group_of_one_task_gets_no_aggregate(tmp_path):
     one = {k: v for k, v in KNOWN.items() if k[0] == "pendulum"}
     path = fill(tmp_path / "one.db", one)

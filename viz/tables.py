@@ -223,10 +223,14 @@ def aggregate_tables(cells: Sequence[CellSummary]) -> list[Table]:
             f"{row_label(row)} on {task_label(env)} ({why})" for env, row, why in agg.left_out)
     columns = ["tasks counted", "IQM [95 % CI]", "mean [95 % CI]"]
     cells_out: dict[tuple[Row, str], tuple[str, bool]] = {}
-    top = max(r.iqm for r in agg.rows)
+    # Bold only among the rows counted on the most tasks: a row of fewer tasks (an ablation on one) is not
+    # comparable with them.
+    most = max(len(r.tasks) for r in agg.rows)
+    top = max(r.iqm for r in agg.rows if len(r.tasks) == most)
     for r in agg.rows:
         cells_out[(r.row, columns[0])] = (str(len(r.tasks)), False)
-        cells_out[(r.row, columns[1])] = (_interval(r.iqm, r.iqm_low, r.iqm_high), r.iqm == top)
+        cells_out[(r.row, columns[1])] = (_interval(r.iqm, r.iqm_low, r.iqm_high),
+                                          len(r.tasks) == most and r.iqm == top)
         cells_out[(r.row, columns[2])] = (_interval(r.mean, r.mean_low, r.mean_high), False)
     rows = [r.row for r in agg.rows]
     labels = [row_label(row) for row in rows]
@@ -237,7 +241,8 @@ def aggregate_tables(cells: Sequence[CellSummary]) -> list[Table]:
             text += f" ({len(imp.tasks)} tasks)"
         improvement[(x, labels[rows.index(y)])] = (text, False)
     return [
-        Table(title=f"Aggregate over tasks ({where})", note=note + "; highest IQM in bold", rows=rows,
+        Table(title=f"Aggregate over tasks ({where})",
+              note=note + "; highest IQM in bold, among the rows counted on the most tasks", rows=rows,
               envs=columns, cells=cells_out),
         Table(title=f"Probability of improvement ({where})",
               note="P(X > Y) of row X over column Y: the mean over the tasks both ran of the probability that a "
