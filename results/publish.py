@@ -69,6 +69,10 @@ def readme_blocks(readme: str) -> str:
          "marked)"), "and its ratio to det_nn on the task (of the same variant where it ran):", "",
         *table_rows(paper_table, "Compute time (profile paper"), "",
     ])
+    aggregate = table_rows(paper_table, "Aggregate over tasks")
+    readme = replace_block(readme, "paper aggregate", [
+        *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), "",  # faithful rows
+    ])
     return replace_block(readme, "planners paper", [
         "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:", "",
         *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), "",
