@@ -21,6 +21,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
@@ -172,6 +173,23 @@ def default_runner(config: Any, observers: list) -> None:
     from mbrl_mujoco.loop import run_cell
 
     run_cell(config, observers)
+
+
+@dataclass(frozen=True)
+class CheckpointedRunner:
+    """The real cell runner with a checkpoint per run in `folder` (bench: beside the store), so that a cell that a
+    killed bench left half done goes on after its last finished episode (`loop.Checkpoint`). The file is named by
+    the configuration's hash, and resumes only under the same code revision."""
+
+    folder: Path
+
+    def __call__(self, config: Any, observers: list) -> None:
+        from mbrl_mujoco.config import config_to_dict
+        from mbrl_mujoco.loop import Checkpoint, run_cell
+        from mbrl_mujoco.results import git_revision, hash_config
+
+        digest = hash_config(config_to_dict(config))
+        run_cell(config, observers, Checkpoint(self.folder / f"{digest}.pkl", f"{digest}@{git_revision()}"))
 
 
 def set_threads(threads: int) -> None:

@@ -7,9 +7,13 @@ at every step planning by random shooting or, with probability ε, exploring; th
 
 from __future__ import annotations
 
+import os
+import pickle
+import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -187,32 +191,89 @@ def build_model(config: RunConfig, task: Task, generators: Sequence[torch.Genera
     )
 
 
-def run_cell(config: RunConfig, observers: Sequence[Observer] = ()) -> CellResult:
+@dataclass(frozen=True)
+class Checkpoint:
+    """Where a cell's loop state goes after every episode, so that a cell stopped mid-way (a killed bench, the end
+    of a session) goes on after its last finished episode, with the numbers it would have had.
+
+    The state is one pickle of the model (its optimiser and scalers), planner, explorer, replay buffer, every
+    seed's random streams and the episodes so far; the simulator is not in it, as every episode resets it.
+    `key` says which run it belongs to (bench: the configuration's hash and the code's revision): a file with
+    another key is ignored, and so is one that cannot be read, with a warning; the run then starts over.
+    """
+
+    path: Path
+    key: str
+
+    def load(self) -> dict | None:
+        """The state saved last, or None when there is none for this key."""
+        if not self.path.exists():
+            return None
+        try:
+            with open(self.path, "rb") as f:
+                state = pickle.load(f)
+        except Exception as err:  # noqa: BLE001  a damaged file costs the episodes it held, nothing more
+            print(f"checkpoint {self.path} cannot be read ({type(err).__name__}: {err}); the run starts over",
+                  file=sys.stderr)
+            return None
+        return state if isinstance(state, dict) and state.get("key") == self.key else None
+
+    def save(self, state: dict) -> bool:
+        """Write `state` (with the key), replacing the last one only once the new one is whole on disk; False, with
+        a warning, when it cannot be pickled (a plugin's model holding, say, an open handle): the run goes on
+        without checkpoints."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        part = self.path.with_name(self.path.name + ".part")
+        try:
+            with open(part, "wb") as f:
+                pickle.dump({**state, "key": self.key}, f, protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, TypeError, AttributeError) as err:
+            part.unlink(missing_ok=True)
+            print(f"checkpoint {self.path}: the loop's state cannot be pickled ({err}); this run keeps none",
+                  file=sys.stderr)
+            return False
+        os.replace(part, self.path)
+        return True
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def run_cell(config: RunConfig, observers: Sequence[Observer] = (), checkpoint: Checkpoint | None = None) -> CellResult:
     """Run one cell: `config.seeds` in lockstep for `config.episodes` episodes, reporting to `observers`.
 
     Any exception (a diverged model included) is reported to `on_run_end(error)` and re-raised; the episodes
-    reported before it stay reported.
+    reported before it stay reported. With a `checkpoint`, the loop's state is saved after every episode and a
+    saved state resumes the run: its episodes are reported again (a store gets the whole run), then the rest run.
+    The checkpoint is removed once the run has finished, and kept when it stops (Ctrl-C, a kill, a failure, which
+    would come again at the same episode). Observers of every step (recordings) get no checkpoint: the steps of the
+    episodes before it are not in it.
     """
     for observer in observers:
         observer.on_run_start(config_to_dict(config), list(config.seeds))
+    if any(getattr(o, "wants_steps", False) for o in observers):
+        checkpoint = None
     try:
-        result = _run(config, observers)
+        result = _run(config, observers, checkpoint)
     except BaseException as error:
         for observer in observers:
             observer.on_run_end(error)
         raise
+    if checkpoint is not None:
+        checkpoint.remove()
     for observer in observers:
         observer.on_run_end(None)
     return result
 
 
-def _run(config: RunConfig, observers: Sequence[Observer]) -> CellResult:
+def _run(config: RunConfig, observers: Sequence[Observer], checkpoint: Checkpoint | None) -> CellResult:
     task = get_task(config.env, **config.task_options)
     with make_sim(task, len(config.seeds), config.backend) as sim:
-        return _episodes(config, observers, task, sim)
+        return _episodes(config, observers, task, sim, checkpoint)
 
 
-def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim) -> CellResult:
+def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim,
+              checkpoint: Checkpoint | None = None) -> CellResult:
     device, dtype = torch.device(config.device), config.torch_dtype
     streams = seed_streams(config.seeds, device)
     n_seeds = len(streams)
@@ -223,13 +284,24 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim)
     buffer = ReplayBuffer(n_seeds, config.buffer_size, task.obs_dim, task.act_dim, device=device)
     step_observers = [o for o in observers if getattr(o, "wants_steps", False)]
     result = CellResult(seeds=config.seeds, returns=np.zeros((config.episodes, n_seeds)))
+    first = 0
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is not None:
+        first = saved["episodes"]
+        streams, model, planner, explorer, buffer, result = (
+            saved[k] for k in ("streams", "model", "planner", "explorer", "buffer", "result"))
+        for episode in range(first):
+            event = EpisodeEvent(episode, result.returns[episode].copy(), result.diagnostics[episode],
+                                 result.timing[episode])
+            for observer in observers:
+                observer.on_episode(event)
 
     # Episode arrays on the host in float64: the simulator's own precision, for the returns and the buffer.
     ep_obs = np.zeros((n_seeds, horizon, task.obs_dim))
     ep_actions = np.zeros((n_seeds, horizon, task.act_dim))
     ep_next = np.zeros((n_seeds, horizon, task.obs_dim))
     ep_physics = np.zeros((n_seeds, horizon, sim.get_state().shape[1]))  # the state before each step
-    for episode in range(config.episodes):
+    for episode in range(first, config.episodes):
         clock: dict[str, float] = defaultdict(float)
         start = time.perf_counter()
         diagnostics = _untrained_diagnostics(n_seeds)
@@ -298,6 +370,10 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim)
         result.diagnostics.append(diagnostics)
         result.timing.append(dict(clock))
         event = EpisodeEvent(episode=episode, returns=returns.copy(), diagnostics=diagnostics, timing=dict(clock))
+        if checkpoint is not None and episode + 1 < config.episodes:
+            state = {"episodes": episode + 1, "streams": streams, "model": model, "planner": planner,
+                     "explorer": explorer, "buffer": buffer, "result": result}
+            checkpoint = checkpoint if checkpoint.save(state) else None
         for observer in observers:
             observer.on_episode(event)
     return result

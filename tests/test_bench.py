@@ -244,18 +244,72 @@ def _cells(envs, models, episodes=3):
 # -- resume under a hard kill -------------------------------------------------------------------------------------
 
 
-def paused_real_runner(config, observers) -> None:
-    """The real loop, which pauses for a minute after each episode of the cell named by PAUSE_CELL ('env/model'):
-    a wide, deterministic window in which to kill the process mid-cell."""
+def _pause(config):
+    """An observer that pauses for a minute after each episode of the cell named by PAUSE_CELL ('env/model'): a
+    wide, deterministic window in which to kill the process mid-cell."""
     from mbrl_mujoco.events import BaseObserver
-    from mbrl_mujoco.loop import run_cell
 
     class Pause(BaseObserver):
         def on_episode(self, event):
             if os.environ.get("PAUSE_CELL") == f"{config.env}/{config.model.name}":
                 time.sleep(60)
 
-    run_cell(config, [*observers, Pause()])
+    return Pause()
+
+
+def paused_real_runner(config, observers) -> None:
+    """The real loop without checkpoints, pausing (`_pause`)."""
+    from mbrl_mujoco.loop import run_cell
+
+    run_cell(config, [*observers, _pause(config)])
+
+
+def paused_checkpointed_runner(config, observers) -> None:
+    """bench's own runner, with its checkpoints in CHECKPOINTS, pausing (`_pause`)."""
+    from mbrl_mujoco.grid import CheckpointedRunner
+
+    CheckpointedRunner(Path(os.environ["CHECKPOINTS"]))(config, [*observers, _pause(config)])
+
+
+def test_a_killed_cell_resumes_after_its_last_episode(tmp_path):
+    """SIGKILL a bench in the pause after a cell's first episode; the rerun (bench's default runner, its checkpoints
+    beside the store) reports the saved episode again without running it, runs the rest, and stores what an
+    uninterrupted bench stores."""
+    killed, clean = tmp_path / "killed.db", tmp_path / "clean.db"
+    checkpoints = tmp_path / "killed.db.checkpoints"
+    grid_args = dict(envs="pendulum", models="det_nn", episodes=4)
+    command = lambda db, *extra: [sys.executable, "-m", "mbrl_mujoco",  # noqa: E731
+                                  *bench_args(db, "--workers", "1", "--threads", "1", *extra, **grid_args)]
+    proc = subprocess.Popen(command(killed, "--cell-runner", "test_bench:paused_checkpointed_runner"), cwd=tmp_path,
+                            env=fake_env(PAUSE_CELL="pendulum/det_nn", CHECKPOINTS=str(checkpoints)),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None:
+            if killed.exists() and list(checkpoints.glob("*.pkl")) and len(_wall_of_episodes(killed)) == 2:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the cell never finished its first episode: " + proc.communicate(timeout=5)[0].decode())
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    first_episode = _wall_of_episodes(killed)
+
+    out = subprocess.run(command(killed), cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert [r[3] for r in runs_of(killed)] == ["done"]
+    assert _wall_of_episodes(killed)[:2] == first_episode  # episode 0 as stored before, not run again
+    assert not list(checkpoints.iterdir())  # removed once the run finished
+    assert cli_main(bench_args(clean, "--workers", "0", "--threads", "1", **grid_args)) == 0
+    assert episodes_of(killed) == episodes_of(clean)
+
+
+def _wall_of_episodes(db: Path) -> list[tuple]:
+    with sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True) as conn:
+        return conn.execute("SELECT seed, episode, return, wall_s FROM episodes ORDER BY episode, seed").fetchall()
 
 
 def test_resume_after_sigkill_stores_every_episode_once(tmp_path):

@@ -260,3 +260,66 @@ def test_oracle_with_the_papers_planner_swings_the_pendulum_up():
     planned = result.returns[1:, 0]
     print("oracle pendulum planned returns:", np.round(planned, 1), "mean", planned.mean())
     assert planned.mean() > -350
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Checkpoints: a cell stopped after an episode goes on from there with the same numbers
+
+
+class StopAfter(BaseObserver):
+    """Raises `error` once episode `k` has been reported (the loop saved its checkpoint just before)."""
+
+    def __init__(self, k, error=KeyboardInterrupt):
+        self.k, self.error = k, error
+
+    def on_episode(self, event):
+        if event.episode == self.k:
+            raise self.error
+
+
+@pytest.mark.parametrize("model, stop", [("det_nn", KeyboardInterrupt), ("prob_ensemble", KeyboardInterrupt),
+                                         ("concrete_dropout", KeyboardInterrupt), ("gp", OSError),
+                                         ("oracle", KeyboardInterrupt)])
+def test_a_run_stopped_after_an_episode_resumes_from_its_checkpoint_with_the_same_numbers(tmp_path, model, stop):
+    config = small(model=model, episodes=4)
+    whole = run_cell(config)
+    checkpoint = loop.Checkpoint(tmp_path / "cell.pkl", key="this run")
+    with pytest.raises(stop):
+        run_cell(config, [StopAfter(1, stop)], checkpoint)
+    assert checkpoint.path.exists()  # kept: Ctrl-C, or a failure (a full disk, say) that may not come again
+    resumed = Recorder()
+    result = run_cell(config, [resumed], checkpoint)
+    np.testing.assert_array_equal(result.returns, whole.returns)  # bit for bit
+    assert [e.episode for e in resumed.episodes] == [0, 1, 2, 3]  # the saved episodes reported again, then the rest
+    np.testing.assert_array_equal(resumed.episodes[1].returns, whole.returns[1])
+    assert resumed.error is None and not checkpoint.path.exists()  # removed once the run ends
+
+
+def test_a_checkpoint_of_another_key_or_damaged_is_ignored_and_the_run_starts_over(tmp_path, capsys):
+    config = small(episodes=3)
+    whole = run_cell(config)
+    path = tmp_path / "cell.pkl"
+    with pytest.raises(KeyboardInterrupt):
+        run_cell(config, [StopAfter(0)], loop.Checkpoint(path, key="old code"))
+    other = Recorder()
+    result = run_cell(config, [other], loop.Checkpoint(path, key="new code"))
+    assert [e.episode for e in other.episodes] == [0, 1, 2]
+    np.testing.assert_array_equal(result.returns, whole.returns)
+    path.write_bytes(b"not a pickle")
+    result = run_cell(config, [], loop.Checkpoint(path, key="new code"))
+    assert "cannot be read" in capsys.readouterr().err
+    np.testing.assert_array_equal(result.returns, whole.returns)
+
+
+def test_a_model_that_cannot_be_pickled_runs_without_checkpoints_and_so_do_recordings(tmp_path, second_fit_diverges,
+                                                                                      monkeypatch, capsys):
+    recorder = Recorder()
+    with pytest.raises(ModelDiverged):  # the fixture's model, whose fit is a local function, fails at its 2nd fit
+        run_cell(small(episodes=4), [recorder], loop.Checkpoint(tmp_path / "cell.pkl", key="k"))
+    assert "cannot be pickled" in capsys.readouterr().err and [e.episode for e in recorder.episodes] == [0, 1]
+    assert not list(tmp_path.iterdir())  # nor a part file left
+    path = tmp_path / "cell.pkl"
+    saves = []
+    monkeypatch.setattr(loop.Checkpoint, "save", lambda self, state: saves.append(state))
+    run_cell(small(episodes=2), [Recorder(wants_steps=True)], loop.Checkpoint(path, key="k"))
+    assert saves == []  # a recording's steps of the saved episodes could not be given again

@@ -81,11 +81,13 @@ def parse_names(text: str, valid: Sequence[str], what: str, *, other: Callable[[
     return names
 
 
-def load_runner(spec: str | None) -> Callable:
-    from mbrl_mujoco.grid import default_runner
+def load_runner(spec: str | None, results: Path, *, ray: bool) -> Callable:
+    """The cell runner: `--cell-runner MODULE:FUNCTION` (tests), else the loop with a checkpoint per run in the
+    folder `<store>.checkpoints` beside the store; Ray's workers, which may run on other machines, keep none."""
+    from mbrl_mujoco.grid import CheckpointedRunner, default_runner
 
     if spec is None:
-        return default_runner
+        return default_runner if ray else CheckpointedRunner(results.with_name(results.name + ".checkpoints"))
     module, _, name = spec.partition(":")
     try:
         return getattr(import_module(module), name)
@@ -129,7 +131,7 @@ def main(args: argparse.Namespace) -> int:
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
         overrides = with_planner(parse_set(args.overrides), args.planner)
-        runner = load_runner(args.cell_runner)
+        runner = load_runner(args.cell_runner, Path(args.results), ray=args.executor == "ray")
         unused = [key for key in overrides if not any(uses_setting(model, key) for model in models)]
         if unused:
             raise ValueError(f"no model of the grid ({', '.join(models)}) uses the setting{'s' if len(unused) > 1 else ''} "

@@ -207,6 +207,11 @@ class MujocoSim(BatchedSim):
                 observations[b, t] = self.task.observation(data.qpos, data.qvel, data.sensordata)
         return observations
 
+    def __getstate__(self) -> dict:
+        """Pickled without the rollout thread pool and its scratch data (a checkpoint of the loop holds the oracle's
+        simulator): every rollout sets their state anew, and they are made again on first use."""
+        return {**self.__dict__, "_pool": None, "_pool_data": []}
+
     def close(self) -> None:
         """Stop the rollout thread pool (it is restarted if `rollout()` is called again)."""
         if self._pool is not None:
