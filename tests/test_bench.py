@@ -11,6 +11,7 @@ import sys
 import time
 import zlib
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -283,19 +284,8 @@ def test_a_killed_cell_resumes_after_its_last_episode(tmp_path):
     proc = subprocess.Popen(command(killed, "--cell-runner", "test_bench:paused_checkpointed_runner"), cwd=tmp_path,
                             env=fake_env(PAUSE_CELL="pendulum/det_nn", CHECKPOINTS=str(checkpoints)),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.time() + 300
-        while time.time() < deadline and proc.poll() is None:
-            if killed.exists() and list(checkpoints.glob("*.pkl")) and len(_wall_of_episodes(killed)) == 2:
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("the cell never finished its first episode: " + proc.communicate(timeout=5)[0].decode())
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    _kill_when(proc, lambda: killed.exists() and list(checkpoints.glob("*.pkl")) and len(_wall_of_episodes(killed)) == 2,
+               "the cell never finished its first episode")
     first_episode = _wall_of_episodes(killed)
 
     out = subprocess.run(command(killed), cwd=tmp_path, capture_output=True, text=True, timeout=300)
@@ -305,6 +295,24 @@ def test_a_killed_cell_resumes_after_its_last_episode(tmp_path):
     assert not list(checkpoints.iterdir())  # removed once the run finished
     assert cli_main(bench_args(clean, "--workers", "0", "--threads", "1", **grid_args)) == 0
     assert episodes_of(killed) == episodes_of(clean)
+
+
+def _kill_when(proc: subprocess.Popen, ready: Callable[[], bool], failure: str) -> None:
+    """SIGKILL `proc` as soon as `ready()` (polled for up to 5 minutes); fail the test with `failure` and its output
+    if it never is."""
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None:
+            if ready():
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail(f"{failure}: " + proc.communicate(timeout=5)[0].decode())
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 def _wall_of_episodes(db: Path) -> list[tuple]:
@@ -324,19 +332,8 @@ def test_resume_after_sigkill_stores_every_episode_once(tmp_path):
     proc = subprocess.Popen(command(killed, "--cell-runner", "test_bench:paused_real_runner"), cwd=tmp_path,
                             env=fake_env(PAUSE_CELL="pendulum/det_nn"), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
-    try:
-        deadline = time.time() + 300
-        while time.time() < deadline and proc.poll() is None:
-            if _finished_one_and_midway_through_another(killed):
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("the grid never got midway through its second cell: " + proc.communicate(timeout=5)[0].decode())
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    _kill_when(proc, lambda: _finished_one_and_midway_through_another(killed),
+               "the grid never got midway through its second cell")
     before = runs_of(killed)
     assert sorted(r[3] for r in before) == ["done", "running"]
     assert len(episodes_of(killed)) == 2 * 4 + 2  # one cell complete, the other's first episode of two seeds
