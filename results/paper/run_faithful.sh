@@ -19,9 +19,12 @@ run() {  # run ENV MODEL SEEDS: one bench run, then commit the store if a cell r
         --seeds "$3")
     printf '%s\n' "$summary"
     grep -q "^bench: [1-9][0-9]* cells run" <<< "$summary" || return 0
+    # A checkpoint committed at the end of a session (results/README.md) goes with its cell once that finishes.
+    local paths=("$STORE")
+    [ -n "$(git ls-tree -r --name-only HEAD -- "$STORE.checkpoints")" ] && paths+=("$STORE.checkpoints")
     for _ in 1 2 3 4 5; do
         git diff --quiet -- "$STORE" && return 0
-        git commit -q -m "results/paper: $1/$2 seeds $3 (faithful)" -- "$STORE" && return 0
+        git commit -q -m "results/paper: $1/$2 seeds $3 (faithful)" -- "${paths[@]}" && return 0
         sleep 5  # another commit holds the index
     done
 }
