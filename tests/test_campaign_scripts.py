@@ -1,0 +1,92 @@
+"""The campaign scripts under results/ (run_faithful.sh, run_ablations.sh, planners/run.sh) against a fake
+`mbrl-mujoco` that logs its arguments: each script runs the benches it says, and `results/campaign.sh` commits a
+store after a bench that ran a cell, and only then, with the removal of a committed checkpoint."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SCRIPTS = ["results/paper/run_faithful.sh", "results/paper/run_ablations.sh", "results/planners/run.sh"]
+
+FAKE_MBRL = """#!/usr/bin/env bash
+# A bench that logs its arguments, appends to its store and says it ran a cell when $RAN is 1.
+[ "$2" = --help ] && { echo "  --yes"; exit 0; }
+printf '%s\\n' "$*" >> "$BENCH_LOG"
+store=$(sed -n 's/.*--results \\([^ ]*\\).*/\\1/p' <<< "$*")
+mkdir -p "$(dirname "$store")" && echo "episode" >> "$store" && rm -rf "$store.checkpoints"
+echo "bench: ${RAN:-1} cells run, 0 finished earlier, 0 failed; results in $store"
+"""
+
+
+def git(repo: Path, *args: str) -> str:
+    return subprocess.run(["git", *args], cwd=repo, check=True, capture_output=True, text=True).stdout
+
+
+@pytest.fixture
+def checkout(tmp_path: Path) -> Path:
+    """A git repository holding the campaign scripts and a committed store with a committed checkpoint."""
+    repo = tmp_path / "repo"
+    for script in ["results/campaign.sh", *SCRIPTS]:
+        (repo / script).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(REPO / script, repo / script)
+    (repo / "results/paper/results.db").write_text("store\n")
+    (repo / "results/paper/results.db.checkpoints").mkdir()
+    (repo / "results/paper/results.db.checkpoints/cell.pkl").write_text("checkpoint\n")
+    (tmp_path / "mbrl").write_text(FAKE_MBRL)
+    (tmp_path / "mbrl").chmod(0o755)
+    git(repo, "init", "-q")
+    git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "add", "-A")
+    git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "start")
+    return repo
+
+
+def run_script(repo: Path, script: str, *args: str, ran: int = 1) -> list[str]:
+    """Run `script` with the fake bench; the argument lines of its bench calls."""
+    log = repo.parent / "bench.log"
+    log.unlink(missing_ok=True)
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(repo.parent), "MBRL": str(repo.parent / "mbrl"),
+           "BENCH_LOG": str(log), "RAN": str(ran), "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
+           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    subprocess.run(["bash", script, *args], cwd=repo, env=env, check=True, capture_output=True, text=True)
+    return log.read_text().splitlines()
+
+
+def test_run_faithful_runs_every_cell_a_bench_at_a_time_and_commits_each(checkout: Path):
+    calls = run_script(checkout, "results/paper/run_faithful.sh", "pendulum", "reacher")
+    cells = [(c.split("--envs ")[1].split()[0], c.split("--models ")[1].split()[0], c.split("--seeds ")[1])
+             for c in calls]
+    nets = [(env, m, "0,1,2,3,4") for env in ("pendulum", "reacher")
+            for m in ("det_nn", "det_ensemble", "anchored_ensemble")]
+    per_seed = lambda model: [(env, model, str(s)) for env in ("pendulum", "reacher") for s in range(5)]  # noqa: E731
+    oracle = [(env, "oracle", "0,1,2,3,4") for env in ("pendulum", "reacher")]
+    assert cells == nets + per_seed("gp") + oracle + per_seed("concrete_dropout")
+    assert all("--yes --workers 1 --threads 1 --results results/paper/results.db --profile paper" in c for c in calls)
+    messages = git(checkout, "log", "--format=%s").splitlines()
+    assert len(messages) == len(calls) + 1  # one commit per bench that ran a cell
+    assert messages[0] == "results/paper: reacher/concrete_dropout seeds 4 (faithful)"
+    assert git(checkout, "status", "--porcelain") == ""
+    # The first commit after the checkpoint's bench removed it takes its removal along.
+    first = git(checkout, "log", "--reverse", "--format=%H").splitlines()[1]
+    assert "results/paper/results.db.checkpoints/cell.pkl" in git(checkout, "show", "--stat", "--format=", first)
+
+
+def test_a_bench_that_ran_nothing_commits_nothing(checkout: Path):
+    calls = run_script(checkout, "results/paper/run_ablations.sh", ran=0)
+    assert len(calls) == 12  # (b) to (h), then (a) a seed at a time
+    assert all("--profile paper --envs pendulum" in c for c in calls)
+    assert calls[-1].endswith("--models gp --seeds 4 --set model.gp_kernel=per_output --set model.gp_normalize=max_abs")
+    assert git(checkout, "log", "--format=%s").splitlines() == ["start"]
+
+
+def test_the_planners_script_commits_its_two_stores(checkout: Path):
+    calls = run_script(checkout, "results/planners/run.sh")
+    assert len(calls) == 1 + 2 + 10
+    messages = git(checkout, "log", "--format=%s").splitlines()
+    assert messages[-2] == "results/quick: the probabilistic ensemble on the six tasks"
+    assert messages[0] == "results/planners: paper pendulum oracle, cem"
+    assert git(checkout, "status", "--porcelain") == ""
