@@ -330,46 +330,59 @@ def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, 
     return estimate
 
 
-# What a unit of each cell's work costs on one core, fitted to the paper store's timings (`runs.time_planning`,
-# `time_training`) on the development machine (2 cores; a 512² float32 product at 55–135 GFLOP/s on one thread,
-# depending on what shares it).
-FLOP_S = 1 / 3e10
-"""Seconds per FLOP of a network's dense layers at the sizes the planner and the training use."""
-MODEL_CALL_S = 4e-4
+# What a unit of each cell's work costs on one core, fitted to the committed stores' timings (`runs.time_planning`
+# and `time_training` apart, relative error, the networks' cells of all three stores) on the development machine
+# (2 cores; a 512² float32 product at 55–135 GFLOP/s on one thread, depending on what shares it).
+FLOP_S = 1.1e-11
+"""Seconds per FLOP of a planning step's dense layers (about 90 GFLOP/s)."""
+UNIT_S = 1.4e-9
+"""Seconds per hidden unit and row of a planning step's network beyond its products: the bias, the activation
+and the other passes over each activation."""
+MODEL_CALL_S = 1.2e-4
 """Seconds of fixed cost per model call of a planning step (the tensors, the reward, the sampling around it)."""
-BATCH_S = 2e-3
+MASK_S = 9.2e-9
+"""Seconds per random number of concrete dropout's masks drawn per row ('per_row'): the uniform draw from the
+seed's generator and the passes that turn it into a relaxed mask."""
+TRAIN_FLOP_S = 9.2e-11
+"""Seconds per FLOP of training (forward and backward of minibatches of 32: about 11 GFLOP/s)."""
+BATCH_S = 5e-4
 """Seconds of fixed cost per minibatch of training, every member's."""
-GP_ENTRY_S = 8e-9
+GP_ENTRY_S = 5.2e-9
 """Seconds per kernel entry of the GP's planning: a query row against a buffer row, per kernel."""
-SIM_STEP_S = 9e-7
+SIM_STEP_S = 1.2e-6
 """Seconds per MuJoCo step and degree of freedom of the oracle's rollouts (times 1 + nv)."""
 
 
 def cost_estimate(config: RunConfig) -> float:
-    """Core-seconds the cell `config` will take on one core (0.3 to 3 times the time each cell of the committed
-    stores took): its planning (H model calls a step, on every step of every episode but the first, random one)
-    and its training (up to max_epochs over the buffer after every episode), from the constants above."""
+    """Core-seconds the cell `config` will take on one core (0.6 to 3 times the time nearly every cell of the
+    committed stores took): its planning (H model calls a step, times CEM's iterations, on every step of every
+    episode but the first, random one) and its training (up to max_epochs over the buffer after every episode),
+    from the constants above."""
     task = get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
     steps = config.episode_steps or task.horizon
     rows = [min(config.buffer_size, k * steps) for k in range(1, config.episodes)]  # buffer before each planned episode
     planned = len(rows) * steps
+    rounds = config.planner.cem_iterations if config.planner.name == "cem" else 1  # CEM splits N over its iterations
+    calls = planned * h * rounds * MODEL_CALL_S  # every model call's fixed cost
     cls = model_class(model.name)
     if issubclass(cls, NeuralModel):
         passes = model.mc_samples if model.name == "concrete_dropout" else model.members
         widths = [task.obs_dim + task.act_dim, *model.hidden, 2 * task.obs_dim]
         row_flops = 2 * sum(a * b for a, b in zip(widths, widths[1:]))
-        plan = planned * h * (MODEL_CALL_S + s * n * passes * row_flops * FLOP_S)
+        # Concrete dropout's masks per row: a draw for every input of the layers a mean prediction passes.
+        masks = sum(widths[:-1]) if model.name == "concrete_dropout" and model.dropout_masks == "per_row" else 0
+        per_row = row_flops * FLOP_S + sum(model.hidden) * UNIT_S + masks * MASK_S
         members = s * model.members
-        train = sum(model.train.max_epochs * (members * 3 * row_flops * b * FLOP_S + b / model.train.batch_size
+        train = sum(model.train.max_epochs * (members * 3 * row_flops * b * TRAIN_FLOP_S + b / model.train.batch_size
                                               * BATCH_S) for b in rows)
-        return plan + train
+        return calls + planned * h * s * n * passes * per_row + train
     if model.name == "gp":
         kernels = 1 if model.gp_kernel == "shared" else task.obs_dim
-        return sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
+        return calls + sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
     if model.name == "oracle":
-        return planned * h * (MODEL_CALL_S + s * n * task.frame_skip * (1 + task.model.nv) * SIM_STEP_S)
-    return planned * h * MODEL_CALL_S  # a plugin model: its calls' fixed cost, all that is known of it
+        return calls + planned * h * s * n * task.frame_skip * (1 + task.model.nv) * SIM_STEP_S
+    return calls  # a plugin model: its calls' fixed cost, all that is known of it
 
 
 def _physical_memory() -> int | None:

@@ -702,6 +702,23 @@ def test_cost_estimate_scales_with_the_work():
     assert cost("half_cheetah", "concrete_dropout", seeds=range(5)) > 100 * 3600  # hundreds of core-hours on a CPU
     quick = sum(cost(env, model, profile="quick", seeds=range(5)) for env in TASK_NAMES for model in MODEL_NAMES)
     assert quick < 3600, "the README's first command, the quick grid, must start without --yes"
+    per_row = cost("pendulum", "concrete_dropout")
+    assert per_row > 2 * cost("pendulum", "concrete_dropout", overrides={"model.dropout_masks": "per_pass"})
+
+
+def test_the_cost_estimate_is_near_the_time_the_committed_cells_took():
+    from mbrl_mujoco.config import config_from_dict
+    from mbrl_mujoco.profiles import cost_estimate
+
+    ratios = []
+    for path in sorted((REPO / "results").glob("*/results.db")):
+        with ResultsStore(path, readonly=True) as store:
+            ratios += [(run.time_planning + run.time_training) / cost_estimate(config_from_dict(run.config))
+                       for run in store.runs(status="done")]
+    ratios = np.array(ratios)
+    assert len(ratios) > 100
+    assert 0.7 < np.median(ratios) < 1.5
+    assert np.mean((0.6 < ratios) & (ratios < 3)) > 0.95, "the band bench prints beside its estimate"
 
 
 def test_a_grid_above_the_threshold_needs_yes_and_nothing_is_created(tmp_path, capsys):

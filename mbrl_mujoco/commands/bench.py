@@ -188,7 +188,7 @@ def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
         with ResultsStore(results, readonly=True) as store:
             cells = grid.schedule(store, cells, force=args.force).to_run
     hours = sum(cost_estimate(cell.config) for cell in cells) / 3600
-    print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's (0.3 to 3 times "
+    print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's (0.6 to 3 times "
           f"the true time)", file=sys.stderr)
     if hours > ASK_ABOVE_CORE_HOURS and not args.yes:
         raise ValueError(f"this grid is estimated at {hours:.1f} core-hours (more than {ASK_ABOVE_CORE_HOURS:g}); "
