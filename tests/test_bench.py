@@ -46,7 +46,7 @@ def fake_runner(config, observers) -> None:
     for episode in range(config.episodes):
         if os.environ.get("FAKE_FAIL") == f"{config.env}/{config.model.name}" and episode == 1:
             raise FloatingPointError("model diverged: NaN in the training loss")
-        time.sleep(float(os.environ.get("FAKE_SLEEP", 0)))
+        time.sleep(float(os.environ.get("FAKE_SLEEP", "0")))
         returns = np.array([fake_return(config.env, config.model.name, s, episode) for s in seeds])
         event = EpisodeEvent(
             episode=episode, returns=returns,

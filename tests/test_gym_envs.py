@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 import mbrl_mujoco  # noqa: F401  registers the environments
 from mbrl_mujoco.gym_envs import register_all
-from mbrl_mujoco.tasks import TASK_NAMES, all_variants, task_class
+from mbrl_mujoco.tasks import all_variants, task_class
 
 
 def make(name: str):
