@@ -56,13 +56,15 @@ class EpisodeEvent:
 
     `returns (S,)` the sum of the paper's rewards; `diagnostics` name → `(S,)` (the model's prediction errors on this
     episode before training on it; NaN where not defined); `timing` name → seconds spent in planning, training and
-    simulation during this episode (shared by the seeds, which run in lockstep).
+    simulation during this episode (shared by the seeds, which run in lockstep). `replayed`: an episode of an
+    earlier run reported again from its checkpoint (with its original timing), not one just run.
     """
 
     episode: int
     returns: np.ndarray
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
+    replayed: bool = False
 
 
 class Observer(Protocol):

@@ -5,9 +5,9 @@ which alone writes the results store.
 Resume: a cell whose latest run with the same configuration hash (as this version reads the stored configuration,
 `RunRecord.identity_hash`) is `done` is skipped; runs of other configurations (other variants) are left alone.
 A `running` run left by a killed driver, and a `failed` run, are deleted with their episodes when the cell starts
-again, in the transaction that creates its new run, and the cell is run again from episode 0 (a restart: the
-loop's model weights, replay buffers and random streams are not checkpointed, so continuing exactly is not
-possible). `force` redoes every cell the same way.
+again, in the transaction that creates its new run. The cell then runs again from episode 0, or, under
+`CheckpointedRunner`, goes on after the last episode its checkpoint holds (reporting the earlier ones again).
+`force` redoes every cell the same way.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import socket
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -142,7 +142,7 @@ class _Forwarder(BaseObserver):
         timing = dict(event.timing)
         timing.setdefault("wall", now - self._last)
         self._last = now
-        self.put(Message(self.index, "episode", event=EpisodeEvent(event.episode, event.returns, event.diagnostics, timing)))
+        self.put(Message(self.index, "episode", event=replace(event, timing=timing)))
 
     def on_run_end(self, error: BaseException | None) -> None:
         if isinstance(error, KeyboardInterrupt):
@@ -642,7 +642,7 @@ class Driver:
             self.writers[index].on_episode(message.event)
             outcome.episodes += 1
             if self.progress:
-                self.progress.episode_done(cell)
+                self.progress.episode_done(cell, replayed=message.event.replayed)
         elif message.kind == "end":
             self.writers.pop(index).on_run_end(message.error)
             outcome.status = "failed" if message.error is not None else "done"

@@ -292,7 +292,7 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim,
             saved[k] for k in ("streams", "model", "planner", "explorer", "buffer", "result"))
         for episode in range(first):
             event = EpisodeEvent(episode, result.returns[episode].copy(), result.diagnostics[episode],
-                                 result.timing[episode])
+                                 result.timing[episode], replayed=True)
             for observer in observers:
                 observer.on_episode(event)
 

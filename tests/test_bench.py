@@ -471,6 +471,30 @@ def test_progress_without_a_terminal_says_how_far_a_long_cell_is(monkeypatch):
     ]
 
 
+def test_episodes_replayed_from_a_checkpoint_do_not_count_towards_the_rate_of_the_eta(monkeypatch):
+    """A cell resumed after 23 of its 50 episodes reports them again at once: the ETA is the time per episode run
+    now, not per episode reported."""
+    import io
+    from types import SimpleNamespace
+
+    from mbrl_mujoco.commands import bench
+
+    now = [0.0]
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: now[0])
+    monkeypatch.setattr(bench.GridProgress, "LINE_EVERY_S", 150.0)
+    cell = SimpleNamespace(label="reacher/concrete_dropout", episodes=50)
+    stream = io.StringIO()
+    progress = bench.GridProgress(SimpleNamespace(to_run=[cell], done=[], taken=[]), stream=stream)
+    progress.cell_started(cell)
+    for _ in range(23):
+        progress.episode_done(cell, replayed=True)
+    for episode in (1, 2):
+        now[0] = 100.0 * episode
+        progress.episode_done(cell)
+    progress.close()
+    assert stream.getvalue().splitlines()[-1] == f"[0 done, 1 running, 0 left, ETA {bench._duration(100.0 * 25)}] 25 of 50 episodes"
+
+
 def test_parse_names():
     assert parse_names("all", TASK_NAMES, "task") == list(TASK_NAMES)
     assert parse_names(" reacher , pendulum,reacher", TASK_NAMES, "task") == ["reacher", "pendulum"]

@@ -291,6 +291,7 @@ def test_a_run_stopped_after_an_episode_resumes_from_its_checkpoint_with_the_sam
     result = run_cell(config, [resumed], checkpoint)
     np.testing.assert_array_equal(result.returns, whole.returns)  # bit for bit
     assert [e.episode for e in resumed.episodes] == [0, 1, 2, 3]  # the saved episodes reported again, then the rest
+    assert [e.replayed for e in resumed.episodes] == [True, True, False, False]
     np.testing.assert_array_equal(resumed.episodes[1].returns, whole.returns[1])
     assert resumed.error is None and not checkpoint.path.exists()  # removed once the run ends
 

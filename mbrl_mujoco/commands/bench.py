@@ -215,7 +215,7 @@ class GridProgress:
         self.done = 0
         self.failed = 0
         self.total_episodes = sum(cell.episodes for cell in plan.to_run)
-        self.episodes_done = 0
+        self.episodes_done = self.episodes_run = 0
         self.t0 = self.last_line = time.perf_counter()
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.bar = tqdm(total=self.total_episodes, unit="episode", file=stream, disable=not self.tty,
@@ -230,10 +230,10 @@ class GridProgress:
                 + (f", {self.failed} failed" if self.failed else "") + f", ETA {self._eta()}")
 
     def _eta(self) -> str:
-        if self.episodes_done == 0:
+        if self.episodes_run == 0:
             return "?"
         elapsed = time.perf_counter() - self.t0
-        return _duration(elapsed / self.episodes_done * (self.total_episodes - self.episodes_done))
+        return _duration(elapsed / self.episodes_run * (self.total_episodes - self.episodes_done))
 
     def _line(self, text: str) -> None:
         self.last_line = time.perf_counter()
@@ -254,8 +254,11 @@ class GridProgress:
         self.bar.total = self.total_episodes
         self._line(f"[{self._status()}] skipped {cell.label}: another bench took it")
 
-    def episode_done(self, cell) -> None:
+    def episode_done(self, cell, *, replayed: bool = False) -> None:
+        """One more episode of `cell` stored; a `replayed` one (from a checkpoint, not run now) does not count
+        towards the rate of the time remaining."""
         self.episodes_done += 1
+        self.episodes_run += not replayed
         self.bar.update(1)
         self.bar.set_postfix_str(self._status(), refresh=False)
         if not self.tty and time.perf_counter() - self.last_line >= self.LINE_EVERY_S:
