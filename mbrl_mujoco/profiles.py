@@ -355,7 +355,7 @@ SIM_STEP_S = 1.2e-6
 
 def cost_estimate(config: RunConfig) -> float:
     """Core-seconds the cell `config` will take on one core (0.6 to 3 times the time nearly every cell of the
-    committed stores took): its planning (H model calls a step, times CEM's iterations, on every step of every
+    committed stores took): its planning (H model calls a step, times the planner's rounds, on every step of every
     episode but the first, random one) and its training (up to max_epochs over the buffer after every episode),
     from the constants above."""
     task = get_task(config.env, **config.task_options)
@@ -363,8 +363,7 @@ def cost_estimate(config: RunConfig) -> float:
     steps = config.episode_steps or task.horizon
     rows = [min(config.buffer_size, k * steps) for k in range(1, config.episodes)]  # buffer before each planned episode
     planned = len(rows) * steps
-    rounds = config.planner.cem_iterations if config.planner.name == "cem" else 1  # CEM splits N over its iterations
-    calls = planned * h * rounds * MODEL_CALL_S  # every model call's fixed cost
+    calls = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # their fixed cost
     cls = model_class(model.name)
     if issubclass(cls, NeuralModel):
         passes = model.mc_samples if model.name == "concrete_dropout" else model.members

@@ -728,6 +728,8 @@ def test_cost_estimate_scales_with_the_work():
     assert quick < 3600, "the README's first command, the quick grid, must start without --yes"
     per_row = cost("pendulum", "concrete_dropout")
     assert per_row > 2 * cost("pendulum", "concrete_dropout", overrides={"model.dropout_masks": "per_pass"})
+    # CEM shares the N sequences among its 5 rounds, each a rollout with its own fixed cost
+    assert cost("pendulum", "det_nn", overrides={"planner.name": "cem"}) > 1.5 * cost("pendulum", "det_nn")
 
 
 def test_the_cost_estimate_is_near_the_time_the_committed_cells_took():

@@ -71,6 +71,12 @@ class Planner(abc.ABC):
         """Sequences imagined per plan (N × iterations): what two planners compared at equal cost share."""
         return self.config.n_sequences
 
+    @classmethod
+    def rounds(cls, config: PlannerConfig) -> int:
+        """Model rollouts per plan, among which the N sequences are shared (one for random shooting): each pays
+        the rollout's fixed cost, for `profiles.cost_estimate`."""
+        return 1
+
     @abc.abstractmethod
     def __call__(self, obs: torch.Tensor, *, uncertainty: bool = True) -> Plan:
         """Plan from `obs (S × obs_dim)` (model device and dtype). `uncertainty=False` skips the epistemic variance

@@ -59,6 +59,10 @@ class CEM(Planner):
         self.last: torch.Tensor | None = None
         """The last step's solution `(S × H × act_dim)`, None at an episode's start."""
 
+    @classmethod
+    def rounds(cls, config: PlannerConfig) -> int:
+        return config.cem_iterations
+
     @property
     def model_calls(self) -> int:
         return self.population * self.config.cem_iterations + 1
