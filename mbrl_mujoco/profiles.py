@@ -322,7 +322,7 @@ def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, 
     model = config.model
     estimate = {"planner.n_sequences × planner.horizon": s * n * h * (obs_dim + act_dim) * item}
     if model.name in NN_MODELS:
-        passes = model.mc_samples if model.name == "concrete_dropout" else model.members
+        passes = model_class(model.name).passes(model)
         estimate["model.hidden × planner.n_sequences"] = 4 * s * n * passes * max(model.hidden) * item
     if model.name == "gp":
         kernels = 1 if model.gp_kernel == "shared" else obs_dim
@@ -366,12 +366,11 @@ def cost_estimate(config: RunConfig) -> float:
     calls = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # their fixed cost
     cls = model_class(model.name)
     if issubclass(cls, NeuralModel):
-        passes = model.mc_samples if model.name == "concrete_dropout" else model.members
+        passes = cls.passes(model)
         widths = [task.obs_dim + task.act_dim, *model.hidden, 2 * task.obs_dim]
         row_flops = 2 * sum(a * b for a, b in zip(widths, widths[1:]))
-        # Concrete dropout's masks per row: a draw for every input of the layers a mean prediction passes.
-        masks = sum(widths[:-1]) if model.name == "concrete_dropout" and model.dropout_masks == "per_row" else 0
-        per_row = row_flops * FLOP_S + sum(model.hidden) * UNIT_S + masks * MASK_S
+        draws = cls.draws_per_pass(model, widths[0])
+        per_row = row_flops * FLOP_S + sum(model.hidden) * UNIT_S + draws * MASK_S
         members = s * model.members
         train = sum(model.train.max_epochs * (members * 3 * row_flops * b * TRAIN_FLOP_S + b / model.train.batch_size
                                               * BATCH_S) for b in rows)

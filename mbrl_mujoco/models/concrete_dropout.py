@@ -36,6 +36,7 @@ import math
 
 import torch
 
+from mbrl_mujoco.config import ModelConfig
 from mbrl_mujoco.models.base import Prediction
 from mbrl_mujoco.models.mlp import NeuralModel, glorot_uniform, layer_sizes
 
@@ -58,6 +59,15 @@ class ConcreteDropoutNN(NeuralModel):
     LENGTH_SCALE = 1e-4
     EPS = 1e-7
     """The reference's guard inside its logarithms (Keras' epsilon)."""
+
+    @classmethod
+    def passes(cls, config: ModelConfig) -> int:
+        return config.mc_samples
+
+    @classmethod
+    def draws_per_pass(cls, config: ModelConfig, in_dim: int) -> int:
+        """Under 'per_row' a mask draw for every input of the layers a mean prediction passes."""
+        return in_dim + sum(config.hidden) if config.dropout_masks == "per_row" else 0
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

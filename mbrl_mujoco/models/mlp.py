@@ -31,6 +31,7 @@ from typing import ClassVar, Mapping, Sequence
 
 import torch
 
+from mbrl_mujoco.config import ModelConfig
 from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.models.training import make_optimizer, train
@@ -145,6 +146,16 @@ class NeuralModel(DynamicsModel):
         self.optimizer = None
         """The Adam state of the last fit (training.make_optimizer); under config.train.keep_optimizer the next fit
         continues it, else every fit starts a new one."""
+
+    @classmethod
+    def passes(cls, config: ModelConfig) -> int:
+        """Networks each imagined row goes through (its members), for the cost and memory estimates."""
+        return config.members
+
+    @classmethod
+    def draws_per_pass(cls, config: ModelConfig, in_dim: int) -> int:
+        """Random numbers each pass of an imagined row draws (none here), for the cost estimate."""
+        return 0
 
     @property
     def regularizer_rows(self) -> int:
