@@ -330,9 +330,10 @@ def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, 
     return estimate
 
 
-# What a unit of each cell's work costs on one core, fitted to the committed stores' timings (`runs.time_planning`
-# and `time_training` apart, relative error, the networks' cells of all three stores) on the development machine
-# (2 cores; a 512² float32 product at 55–135 GFLOP/s on one thread, depending on what shares it).
+# What a unit of each cell's work costs on one core, fitted to the finished cells of the committed stores
+# (`runs.time_planning` and `time_training` apart, in relative error; `python -m benchmarks.cost_estimate` refits
+# them) on the development machine (2 cores; a 512² float32 product at 55–135 GFLOP/s on one thread, depending on
+# what shares it).
 FLOP_S = 1.1e-11
 """Seconds per FLOP of a planning step's dense layers (about 90 GFLOP/s)."""
 UNIT_S = 1.4e-9
@@ -363,7 +364,7 @@ def cost_estimate(config: RunConfig) -> float:
     steps = config.episode_steps or task.horizon
     rows = [min(config.buffer_size, k * steps) for k in range(1, config.episodes)]  # buffer before each planned episode
     planned = len(rows) * steps
-    calls = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # their fixed cost
+    fixed = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # per model call
     cls = model_class(model.name)
     if issubclass(cls, NeuralModel):
         passes = cls.passes(model)
@@ -374,13 +375,13 @@ def cost_estimate(config: RunConfig) -> float:
         members = s * model.members
         train = sum(model.train.max_epochs * (members * 3 * row_flops * b * TRAIN_FLOP_S + b / model.train.batch_size
                                               * BATCH_S) for b in rows)
-        return calls + planned * h * s * n * passes * per_row + train
+        return fixed + planned * h * s * n * passes * per_row + train
     if model.name == "gp":
         kernels = 1 if model.gp_kernel == "shared" else task.obs_dim
-        return calls + sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
+        return fixed + sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
     if model.name == "oracle":
-        return calls + planned * h * s * n * task.frame_skip * (1 + task.model.nv) * SIM_STEP_S
-    return calls  # a plugin model: its calls' fixed cost, all that is known of it
+        return fixed + planned * h * s * n * task.frame_skip * (1 + task.model.nv) * SIM_STEP_S
+    return fixed  # a plugin model: its calls' fixed cost, all that is known of it
 
 
 def _physical_memory() -> int | None:
