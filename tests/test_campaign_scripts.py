@@ -4,6 +4,7 @@ store after a bench that ran a cell, and only then, with the removal of a commit
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -49,7 +50,7 @@ def run_script(repo: Path, script: str, *args: str, ran: int = 1) -> list[str]:
     """Run `script` with the fake bench; the argument lines of its bench calls."""
     log = repo.parent / "bench.log"
     log.unlink(missing_ok=True)
-    env = {"PATH": "/usr/bin:/bin", "HOME": str(repo.parent), "MBRL": str(repo.parent / "mbrl"),
+    env = {"PATH": os.environ["PATH"], "HOME": str(repo.parent), "MBRL": str(repo.parent / "mbrl"),
            "BENCH_LOG": str(log), "RAN": str(ran), "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
            "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
     subprocess.run(["bash", script, *args], cwd=repo, env=env, check=True, capture_output=True, text=True)
