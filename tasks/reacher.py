@@ -8,7 +8,35 @@ import torch
 from mbrl_mujoco.tasks.base import Task
 
 
-class Reacher(Task):
+class PlanarArm:
+    """The kinematics both reacher models share: a shoulder and an elbow hinge about z, each at its body's origin,
+    each child body at a fixed vector in its parent's frame, and a target on two slide joints whose positions shift
+    it by qpos minus their reference. Vectors and addresses are read from the model once (`_read_arm`)."""
+
+    def _read_arm(self, m) -> None:
+        arm = [m.joint("shoulder"), m.joint("elbow")]
+        target = [m.joint("target_x"), m.joint("target_y")]
+        self._arm_qpos = np.array([int(j.qposadr[0]) for j in arm])
+        self._arm_qvel = np.array([int(j.dofadr[0]) for j in arm])
+        self._target_qpos = np.array([int(j.qposadr[0]) for j in target])
+        self._target_qvel = np.array([int(j.dofadr[0]) for j in target])
+        self._shoulder_xy = m.body("upper_arm").pos[:2].copy()
+        self._upper_arm_xy = m.body("forearm").pos[:2].copy()
+        self._forearm_xy = m.body("fingertip").pos[:2].copy()
+        self._target_offset = m.body("target").pos[:2] - m.qpos0[self._target_qpos]
+
+    def fingertip_xy(self, qpos: np.ndarray) -> np.ndarray:
+        """World (x, y) of the fingertip, `[..., 2]` from `qpos [..., nq]`."""
+        q0 = qpos[..., self._arm_qpos[0]]
+        q01 = q0 + qpos[..., self._arm_qpos[1]]
+        return self._shoulder_xy + rotate(q0, self._upper_arm_xy) + rotate(q01, self._forearm_xy)
+
+    def target_xy(self, qpos: np.ndarray) -> np.ndarray:
+        """World (x, y) of the target, `[..., 2]` from `qpos [..., nq]`."""
+        return self._target_offset + qpos[..., self._target_qpos]
+
+
+class Reacher(PlanarArm, Task):
     """A planar two-link arm on a table (`reacher.xml`), the physics of gymnasium's Reacher-v5.
 
     The shoulder hinge turns freely; the elbow is limited to ±3 rad. Both are driven by motors of gear 200 through
@@ -81,29 +109,7 @@ class Reacher(Task):
     """Half-width of the uniform reset noise on the arm velocities (rad/s)."""
 
     def __init__(self):
-        m = self.model
-        arm = [m.joint("shoulder"), m.joint("elbow")]
-        target = [m.joint("target_x"), m.joint("target_y")]
-        self._arm_qpos = np.array([int(j.qposadr[0]) for j in arm])
-        self._arm_qvel = np.array([int(j.dofadr[0]) for j in arm])
-        self._target_qpos = np.array([int(j.qposadr[0]) for j in target])
-        self._target_qvel = np.array([int(j.dofadr[0]) for j in target])
-        # Planar kinematics: each hinge turns about z at its body's origin; the child body sits at a fixed vector
-        # in the parent's frame. The target's slide joints shift its body by qpos minus their reference.
-        self._shoulder_xy = m.body("upper_arm").pos[:2].copy()
-        self._upper_arm_xy = m.body("forearm").pos[:2].copy()
-        self._forearm_xy = m.body("fingertip").pos[:2].copy()
-        self._target_offset = m.body("target").pos[:2] - m.qpos0[self._target_qpos]
-
-    def fingertip_xy(self, qpos: np.ndarray) -> np.ndarray:
-        """World (x, y) of the fingertip, `[..., 2]` from `qpos [..., nq]`."""
-        q0 = qpos[..., self._arm_qpos[0]]
-        q01 = q0 + qpos[..., self._arm_qpos[1]]
-        return self._shoulder_xy + rotate(q0, self._upper_arm_xy) + rotate(q01, self._forearm_xy)
-
-    def target_xy(self, qpos: np.ndarray) -> np.ndarray:
-        """World (x, y) of the target, `[..., 2]` from `qpos [..., nq]`."""
-        return self._target_offset + qpos[..., self._target_qpos]
+        self._read_arm(self.model)
 
     def observation(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
         q = qpos[..., self._arm_qpos]

@@ -6,10 +6,10 @@ import numpy as np
 import torch
 
 from mbrl_mujoco.tasks.base import Task
-from mbrl_mujoco.tasks.reacher import rotate
+from mbrl_mujoco.tasks.reacher import PlanarArm, rotate
 
 
-class ReacherPaper(Task):
+class ReacherPaper(PlanarArm, Task):
     """A planar two-link arm bringing its fingertip to a target, on the physics of pybullet-gym's
     `ReacherPyBulletEnv-v0`, the environment the paper ran (PyBullet loading pybullet-gym's `assets/mjcf/
     reacher.xml` through its roboschool robot classes), rebuilt in `reacher_paper.xml`.
@@ -148,18 +148,8 @@ class ReacherPaper(Task):
 
     def __init__(self):
         m = self.model
-        joints = [m.joint(n) for n in ("shoulder", "elbow", "target_x", "target_y")]
-        qpos = np.array([int(j.qposadr[0]) for j in joints])
-        qvel = np.array([int(j.dofadr[0]) for j in joints])
-        self._arm_qpos, self._target_qpos = qpos[:2], qpos[2:]
-        self._arm_qvel, self._target_qvel = qvel[:2], qvel[2:]
+        self._read_arm(m)
         self._elbow_low, self._elbow_high = m.joint("elbow").range
-        # Planar kinematics: each hinge turns about z at its body's origin; each child body sits at a fixed vector
-        # in its parent's frame. The target body sits at the origin, so its slides read its world x, y.
-        self._shoulder_xy = m.body("upper_arm").pos[:2].copy()
-        self._upper_arm_xy = m.body("forearm").pos[:2].copy()
-        self._forearm_xy = m.body("fingertip").pos[:2].copy()
-        self._target_offset = m.body("target").pos[:2].copy()
         # The arm's mass matrix (for the limit impulse): masses, centres of mass and I_zz of the upper arm, and of
         # the forearm and fingertip in the forearm's frame
         upper, forearm, tip = (m.body(n) for n in ("upper_arm", "forearm", "fingertip"))
@@ -170,16 +160,6 @@ class ReacherPaper(Task):
         ]
 
     # ------------------------------------------------------------------------------------------ kinematics
-
-    def fingertip_xy(self, qpos: np.ndarray) -> np.ndarray:
-        """World (x, y) of the fingertip, `[..., 2]` from `qpos [..., nq]`."""
-        q0 = qpos[..., self._arm_qpos[0]]
-        q01 = q0 + qpos[..., self._arm_qpos[1]]
-        return self._shoulder_xy + rotate(q0, self._upper_arm_xy) + rotate(q01, self._forearm_xy)
-
-    def target_xy(self, qpos: np.ndarray) -> np.ndarray:
-        """World (x, y) of the target, `[..., 2]` from `qpos [..., nq]`."""
-        return self._target_offset + qpos[..., self._target_qpos]
 
     def previous_qpos(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """The joint positions at the start of the last step, q − dt q̇ (`[..., nq]`), whose kinematics PyBullet's
