@@ -17,21 +17,12 @@ from mbrl_mujoco.models.mlp import HE_NORMAL_STD_CORRECTION
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.tasks import get_task
 
-NN_MODELS = ("det_nn", "det_ensemble", "anchored_ensemble", "concrete_dropout", "prob_ensemble")
+from authors import AUTHORS_MODEL, AUTHORS_TRAIN, NN_MODELS
+
 UNCERTAIN_MODELS = ("det_ensemble", "anchored_ensemble", "concrete_dropout", "prob_ensemble")
 F64 = torch.float64
 NOISE_STD = 0.1
 
-AUTHORS_TRAIN = dict(val_split="newest", keep_optimizer=True, restore_best="early_stop", member_order="own")
-AUTHORS_MODEL = {
-    "det_nn": dict(init="he_normal", loss_reduction="mean"),
-    "det_ensemble": dict(init="he_normal", loss_reduction="mean"),
-    "anchored_ensemble": dict(loss_reduction="mean", anchor_lambda="per_output", anchor_init="separate",
-                              output_bias=False, regularizer_n="capacity"),
-    "concrete_dropout": dict(regularizer_n="capacity", dropout_masks="per_row"),
-    "prob_ensemble": {},  # not the authors' model: only their training (AUTHORS_TRAIN) applies
-}
-"""Every option at the authors' value, per model (written out here, independent of the profiles)."""
 CAPACITY = 2000
 
 
