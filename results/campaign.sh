@@ -1,12 +1,15 @@
 # Sourced by the campaign scripts under results/: one bench run on one core, then a commit of its store, so that
 # nothing finished is lost when a campaign is interrupted. Rerunning a script resumes: bench skips what the store
 # holds as done. MBRL=path/to/mbrl-mujoco runs another install (e.g. a frozen checkout's).
+# `touch results/STOP` stops every campaign between two benches: the one running finishes its cell and commits it,
+# and the script exits before starting another (remove the file to go on).
 MBRL=${MBRL:-mbrl-mujoco}
 YES=$($MBRL bench --help | grep -q -- --yes && echo --yes)  # the campaigns' cells are long by design
 
 bench_and_commit() {  # bench_and_commit STORE MESSAGE BENCH_ARGS...: commit the store if a cell ran
     local store=$1 message=$2 summary
     shift 2
+    [ -e results/STOP ] && { echo "campaign: results/STOP exists, so no more benches"; exit 0; }
     # (the summary is kept and echoed, not tee'd to /dev/stderr: reopening a log file there truncates it)
     summary=$($MBRL bench $YES --workers 1 --threads 1 --results "$store" "$@")
     printf '%s\n' "$summary"

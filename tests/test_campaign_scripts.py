@@ -91,3 +91,16 @@ def test_the_planners_script_commits_its_two_stores(checkout: Path):
     assert messages[-2] == "results/quick: the probabilistic ensemble on the six tasks"
     assert messages[0] == "results/planners: paper pendulum oracle, cem"
     assert git(checkout, "status", "--porcelain") == ""
+
+
+def test_a_stop_file_ends_a_campaign_after_the_bench_in_flight(checkout: Path):
+    """`results/STOP`, made while a bench runs, lets that bench finish and be committed, and starts no other."""
+    fake = checkout.parent / "mbrl"
+    fake.write_text(FAKE_MBRL.replace('printf', 'touch results/STOP; printf', 1))
+    calls = run_script(checkout, "results/paper/run_faithful.sh", "pendulum")
+    assert len(calls) == 1
+    assert git(checkout, "log", "--format=%s").splitlines() == [
+        "results/paper: pendulum/det_nn seeds 0,1,2,3,4 (faithful)", "start"]
+    (checkout / "results/STOP").unlink()
+    fake.write_text(FAKE_MBRL)
+    assert len(run_script(checkout, "results/paper/run_faithful.sh", "pendulum")) == 3 + 5 + 1 + 5
