@@ -785,7 +785,7 @@ class StoreWriter(BaseObserver):
         interrupted = interrupted or isinstance(error, KeyboardInterrupt)
         try:
             self.store.finish_run(self.run_id, interrupted=interrupted,
-                                  error="interrupted (Ctrl-C)" if interrupted else error_text(error))
+                                  error="interrupted (Ctrl-C or SIGTERM)" if interrupted else error_text(error))
         except StoreWriteError:
             if error is None and not interrupted:
                 raise  # a run that ended well must say so; a failure it could not record stays 'running'

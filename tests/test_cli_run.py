@@ -132,7 +132,7 @@ def test_interrupt_exits_130_and_keeps_the_stored_episodes(capsys, tmp_path, mon
     assert code == 130 and "interrupted; the episodes finished so far are stored" in err
     with ResultsStore(store_path, readonly=True) as store:
         (record,) = store.runs()
-        assert (record.status, record.error) == ("interrupted", "interrupted (Ctrl-C)")  # a bench restarts it
+        assert (record.status, record.error) == ("interrupted", "interrupted (Ctrl-C or SIGTERM)")  # a bench restarts it
         assert store.episodes(record.id).returns.shape == (2, 2)
 
 

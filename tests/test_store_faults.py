@@ -259,10 +259,16 @@ def test_two_benches_on_one_store_split_the_cells_and_run_each_once(tmp_path):
     assert any("run by another bench" in log for log in logs)
 
 
-# -- Ctrl-C --------------------------------------------------------------------------------------------------------
+# -- Ctrl-C and SIGTERM --------------------------------------------------------------------------------------------
 
 
-def test_ctrl_c_marks_the_running_cell_interrupted_and_a_rerun_finishes_it(tmp_path):
+@pytest.mark.parametrize("sig, whole_group", [
+    (signal.SIGINT, True),  # Ctrl-C in a terminal: the driver and its workers
+    (signal.SIGTERM, False),  # `kill PID`
+    (signal.SIGTERM, True),  # a batch scheduler's time limit, or `kill -- -PGID`
+], ids=["ctrl-c", "kill", "kill-group"])
+def test_a_stopped_bench_marks_its_cell_interrupted_closes_the_store_and_a_rerun_finishes_it(tmp_path, sig,
+                                                                                             whole_group):
     db = tmp_path / "r.db"
     argv = [sys.executable, "-m", "mbrl_mujoco", *bench_args(db, "--workers", "1", "--threads", "1",
                                                              "--cell-runner", "test_bench:fake_runner", episodes=6)]
@@ -271,13 +277,15 @@ def test_ctrl_c_marks_the_running_cell_interrupted_and_a_rerun_finishes_it(tmp_p
     deadline = time.time() + 120
     while time.time() < deadline and not (db.exists() and _stored(db) >= 2):
         time.sleep(0.05)
-    os.killpg(bench.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the driver and its workers
+    os.killpg(bench.pid, sig) if whole_group else bench.send_signal(sig)
     out, err = bench.communicate(timeout=60)
     assert bench.returncode == 130, out + err
     assert "interrupted: finished episodes are stored" in err and "Traceback" not in err
+    alone = shutil.copy(db, tmp_path / "alone.db")  # closed: the store file alone (a commit of it) holds every episode
+    assert _stored(alone) == _stored(db) >= 2
     with sqlite3.connect(db) as conn:
         (status, error), = conn.execute("SELECT status, error FROM runs").fetchall()
-    assert (status, error) == ("interrupted", "interrupted (Ctrl-C)")
+    assert (status, error) == ("interrupted", "interrupted (Ctrl-C or SIGTERM)")
     rerun = subprocess.run(argv, env=fake_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert [row[3] for row in runs_of(db)] == ["done"] * 4
@@ -298,7 +306,7 @@ def test_a_run_ended_by_ctrl_c_is_interrupted(tmp_path):
         writer.on_episode(_episode(0))
         writer.on_run_end(KeyboardInterrupt())
         (run,) = store.runs()
-        assert (run.status, run.error, store.episode_count(run.id)) == ("interrupted", "interrupted (Ctrl-C)", 3)
+        assert (run.status, run.error, store.episode_count(run.id)) == ("interrupted", "interrupted (Ctrl-C or SIGTERM)", 3)
 
 
 # -- flipped bits --------------------------------------------------------------------------------------------------
