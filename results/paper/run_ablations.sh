@@ -27,3 +27,9 @@ for seed in 0 1 2 3 4; do  # (a) our GP normalisation and per-output lengthscale
     ablation "our GP kernel and normalisation, seed $seed" --models gp --seeds $seed \
         --set model.gp_kernel=per_output --set model.gp_normalize=max_abs
 done
+ablation "one set of dropout masks per pass" --models concrete_dropout --n-seeds 5 \
+    --set model.dropout_masks=per_pass  # (i) our masks: each MC pass one sampled network (about 1.5 core-hours)
+for seed in 0 1 2 3 4; do  # (b) for concrete dropout, a seed at a time (about 1.3 core-hours each)
+    ablation "a random validation split, concrete dropout seed $seed" --models concrete_dropout --seeds $seed \
+        --set model.train.val_split=random
+done
