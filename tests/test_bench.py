@@ -771,3 +771,30 @@ def test_the_estimate_counts_only_the_cells_left_to_run(tmp_path, capsys, monkey
     capsys.readouterr()
     assert cli_main(args) == 0  # done: nothing left to run, so nothing to ask
     assert "estimated work 0.0 core-hours" in capsys.readouterr().err
+
+
+def test_a_dry_run_lists_the_cells_left_with_their_estimates_and_runs_nothing(tmp_path, capsys):
+    from mbrl_mujoco.profiles import cost_estimate
+
+    db = tmp_path / "r.db"
+    args = bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", episodes=300)
+    assert cli_main([*args, "--dry-run"]) == 0
+    assert not db.exists()  # nothing made for a dry run
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines[:-1]] == ["pendulum/det_nn", "pendulum/oracle", "reacher/det_nn",
+                                                        "reacher/oracle"]
+    assert all("seeds 0,1" in line and "300 episodes" in line for line in lines[:-1])
+    assert lines[-1].startswith("bench: would run 4 cells") and "0 finished earlier" in lines[-1]
+
+    assert cli_main(bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", envs="pendulum",
+                               episodes=300)) == 0
+    before = episodes_of(db)
+    capsys.readouterr()
+    assert cli_main([*args, "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines[:-1]] == ["reacher/det_nn", "reacher/oracle"]
+    hours = [cost_estimate(cell.config) / 3600 for cell in _cells(["reacher"], ["det_nn", "oracle"], 300)]
+    assert min(hours) > 0.01
+    assert [line.split()[-2] for line in lines[:-1]] == [f"{h:.2f}" for h in hours]
+    assert f"estimated at {sum(hours):.1f} core-hours" in lines[-1] and "2 finished earlier" in lines[-1]
+    assert episodes_of(db) == before  # ran nothing

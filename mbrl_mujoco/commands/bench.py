@@ -54,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="redo every cell, even finished ones")
     parser.add_argument("--yes", action="store_true",
                         help=f"start even a grid estimated at more than {ASK_ABOVE_CORE_HOURS:g} core-hour(s) of work")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="list the cells still to run, each with its estimated work, and run nothing")
     # Tests inject a stand-in for the loop's run_cell as MODULE:FUNCTION (a picklable module-level function).
     parser.add_argument("--cell-runner", default=None, help=argparse.SUPPRESS)
 
@@ -140,6 +142,9 @@ def main(args: argparse.Namespace) -> int:
         if args.executor == "ray":
             grid.import_ray()
         results = Path(args.results)
+        if args.dry_run:
+            print_plan(cells, results, force=args.force)
+            return 0
         check_cost(cells, results, args)
         if args.results == DEFAULT_RESULTS:
             results.parent.mkdir(parents=True, exist_ok=True)  # only the default folder is made for the user
@@ -177,16 +182,40 @@ def main(args: argparse.Namespace) -> int:
     return 1 if any(outcome.status in ("failed", "interrupted") for outcome in outcomes) else 0
 
 
+def planned(cells, results: Path, *, force: bool):
+    """What the store at `results` says of `cells` (all of them to run when it does not exist yet)."""
+    from mbrl_mujoco import grid
+    from mbrl_mujoco.results import ResultsStore
+
+    if not results.exists():
+        return grid.Schedule(to_run=list(cells), done=[], replaces=[[] for _ in cells], leftovers=[])
+    with ResultsStore(results, readonly=True) as store:
+        return grid.schedule(store, cells, force=force)
+
+
+def print_plan(cells, results: Path, *, force: bool) -> None:
+    """--dry-run: each cell still to run with its estimated work, then the totals."""
+    from mbrl_mujoco.profiles import cost_estimate
+
+    plan = planned(cells, results, force=force)
+    width = max((len(cell.label) for cell in plan.to_run), default=10)
+    hours = 0.0
+    for cell in plan.to_run:
+        cost = cost_estimate(cell.config) / 3600
+        hours += cost
+        seeds = ",".join(map(str, cell.seeds))
+        print(f"  {cell.label:<{width}}  seeds {seeds:<10} {cell.episodes:>4} episodes  {cost:6.2f} core-hours")
+    print(f"bench: would run {len(plan.to_run)} cells, estimated at {hours:.1f} core-hours (0.6 to 3 times the "
+          f"true time); {len(plan.done)} finished earlier" + (f", {len(plan.taken)} being run by another bench"
+                                                             if plan.taken else "") + f"; results in {results}")
+
+
 def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
     """Print the estimated work of the cells still to run (all of them when the store does not exist yet); refuse,
     with ValueError, to start more than ASK_ABOVE_CORE_HOURS of it without --yes."""
-    from mbrl_mujoco import grid
     from mbrl_mujoco.profiles import cost_estimate
-    from mbrl_mujoco.results import ResultsStore
 
-    if results.exists():
-        with ResultsStore(results, readonly=True) as store:
-            cells = grid.schedule(store, cells, force=args.force).to_run
+    cells = planned(cells, results, force=args.force).to_run
     hours = sum(cost_estimate(cell.config) for cell in cells) / 3600
     print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's (0.6 to 3 times "
           f"the true time)", file=sys.stderr)
