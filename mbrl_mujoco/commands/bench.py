@@ -198,16 +198,14 @@ def print_plan(cells, results: Path, *, force: bool) -> None:
     from mbrl_mujoco.profiles import cost_estimate
 
     plan = planned(cells, results, force=force)
+    costs = [cost_estimate(cell.config) / 3600 for cell in plan.to_run]
     width = max((len(cell.label) for cell in plan.to_run), default=10)
-    hours = 0.0
-    for cell in plan.to_run:
-        cost = cost_estimate(cell.config) / 3600
-        hours += cost
+    for cell, cost in zip(plan.to_run, costs):
         seeds = ",".join(map(str, cell.seeds))
         print(f"  {cell.label:<{width}}  seeds {seeds:<10} {cell.episodes:>4} episodes  {cost:6.2f} core-hours")
-    print(f"bench: would run {len(plan.to_run)} cells, estimated at {hours:.1f} core-hours (0.6 to 3 times the "
-          f"true time); {len(plan.done)} finished earlier" + (f", {len(plan.taken)} being run by another bench"
-                                                             if plan.taken else "") + f"; results in {results}")
+    taken = f", {len(plan.taken)} being run by another bench" if plan.taken else ""
+    print(f"bench: would run {len(plan.to_run)} cells, estimated at {sum(costs):.1f} core-hours (0.6 to 3 times the "
+          f"true time); {len(plan.done)} finished earlier{taken}; results in {results}")
 
 
 def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
