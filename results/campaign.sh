@@ -3,6 +3,7 @@
 # holds as done. MBRL=path/to/mbrl-mujoco runs another install (e.g. a frozen checkout's).
 # `touch results/STOP` stops every campaign between two benches: the one running finishes its cell and commits it,
 # and the script exits before starting another (remove the file to go on).
+# DRY_RUN=1 lists the cells a script has left, each with its estimated work, and runs nothing.
 MBRL=${MBRL:-mbrl-mujoco}
 YES=$($MBRL bench --help | grep -q -- --yes && echo --yes)  # the campaigns' cells are long by design
 
@@ -10,6 +11,10 @@ bench_and_commit() {  # bench_and_commit STORE MESSAGE BENCH_ARGS...: commit the
     local store=$1 message=$2 summary
     shift 2
     [ -e results/STOP ] && { echo "campaign: results/STOP exists, so no more benches"; exit 0; }
+    if [ -n "${DRY_RUN:-}" ]; then
+        $MBRL bench --dry-run --results "$store" "$@" | grep '^  '
+        return 0
+    fi
     # (the summary is kept and echoed, not tee'd to /dev/stderr: reopening a log file there truncates it)
     summary=$($MBRL bench $YES --workers 1 --threads 1 --results "$store" "$@")
     printf '%s\n' "$summary"

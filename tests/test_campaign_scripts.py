@@ -46,14 +46,15 @@ def checkout(tmp_path: Path) -> Path:
     return repo
 
 
-def run_script(repo: Path, script: str, *args: str, ran: int = 1) -> list[str]:
-    """Run `script` with the fake bench; the argument lines of its bench calls."""
+def run_script(repo: Path, script: str, *args: str, ran: int = 1, **extra_env: str) -> list[str]:
+    """Run `script` with the fake bench (and `extra_env`); the argument lines of its bench calls."""
     log = repo.parent / "bench.log"
     log.unlink(missing_ok=True)
     env = {"PATH": os.environ["PATH"], "HOME": str(repo.parent), "MBRL": str(repo.parent / "mbrl"),
            "BENCH_LOG": str(log), "RAN": str(ran), "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
-           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
-    subprocess.run(["bash", script, *args], cwd=repo, env=env, check=True, capture_output=True, text=True)
+           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t", **extra_env}
+    out = subprocess.run(["bash", script, *args], cwd=repo, env=env, check=True, capture_output=True, text=True)
+    (repo.parent / "script.out").write_text(out.stdout)
     return log.read_text().splitlines()
 
 
@@ -106,3 +107,12 @@ def test_a_stop_file_ends_a_campaign_after_the_bench_in_flight(checkout: Path):
     (checkout / "results/STOP").unlink()
     fake.write_text(FAKE_MBRL)
     assert len(run_script(checkout, "results/paper/run_faithful.sh", "pendulum")) == 3 + 5 + 1 + 5
+
+
+def test_a_dry_run_lists_every_bench_s_cells_left_and_commits_nothing(checkout: Path):
+    fake = checkout.parent / "mbrl"
+    fake.write_text(FAKE_MBRL.replace('echo "bench:', 'echo "  a cell left"; echo "bench:', 1))
+    calls = run_script(checkout, "results/paper/run_faithful.sh", "pendulum", DRY_RUN="1")
+    assert len(calls) == 3 + 5 + 1 + 5 and all(c.startswith("bench --dry-run --results") for c in calls)
+    assert (checkout.parent / "script.out").read_text() == "  a cell left\n" * len(calls)  # no summaries
+    assert git(checkout, "log", "--format=%s").splitlines() == ["start"]
