@@ -277,7 +277,10 @@ def test_a_stopped_bench_marks_its_cell_interrupted_closes_the_store_and_a_rerun
     deadline = time.time() + 120
     while time.time() < deadline and not (db.exists() and _stored(db) >= 2):
         time.sleep(0.05)
-    os.killpg(bench.pid, sig) if whole_group else bench.send_signal(sig)
+    if whole_group:
+        os.killpg(bench.pid, sig)
+    else:
+        bench.send_signal(sig)
     out, err = bench.communicate(timeout=60)
     assert bench.returncode == 130, out + err
     assert "interrupted: finished episodes are stored" in err and "Traceback" not in err
@@ -306,7 +309,8 @@ def test_a_run_ended_by_ctrl_c_is_interrupted(tmp_path):
         writer.on_episode(_episode(0))
         writer.on_run_end(KeyboardInterrupt())
         (run,) = store.runs()
-        assert (run.status, run.error, store.episode_count(run.id)) == ("interrupted", "interrupted (Ctrl-C or SIGTERM)", 3)
+        assert (run.status, run.error, store.episode_count(run.id)) == (
+            "interrupted", "interrupted (Ctrl-C or SIGTERM)", 3)
 
 
 # -- flipped bits --------------------------------------------------------------------------------------------------

@@ -19,6 +19,8 @@ HELP = "run the benchmark grid (tasks × models) into a results store; re-runnin
 EXECUTORS = ("local", "ray")
 ASK_ABOVE_CORE_HOURS = 1.0
 """A grid whose estimated work (`profiles.cost_estimate`) is larger starts only with --yes."""
+ESTIMATE_BAND = "0.6 to 3 times the true time"
+"""How far `profiles.cost_estimate` is from the committed cells' times (tests/test_bench.py checks it)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -204,8 +206,8 @@ def print_plan(cells, results: Path, *, force: bool) -> None:
         seeds = ",".join(map(str, cell.seeds))
         print(f"  {cell.label:<{width}}  seeds {seeds:<10} {cell.episodes:>4} episodes  {cost:6.2f} core-hours")
     taken = f", {len(plan.taken)} being run by another bench" if plan.taken else ""
-    print(f"bench: would run {len(plan.to_run)} cells, estimated at {sum(costs):.1f} core-hours (0.6 to 3 times the "
-          f"true time); {len(plan.done)} finished earlier{taken}; results in {results}")
+    print(f"bench: would run {len(plan.to_run)} cells, estimated at {sum(costs):.1f} core-hours ({ESTIMATE_BAND}); "
+          f"{len(plan.done)} finished earlier{taken}; results in {results}")
 
 
 def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
@@ -215,8 +217,8 @@ def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
 
     cells = planned(cells, results, force=args.force).to_run
     hours = sum(cost_estimate(cell.config) for cell in cells) / 3600
-    print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's (0.6 to 3 times "
-          f"the true time)", file=sys.stderr)
+    print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's ({ESTIMATE_BAND})",
+          file=sys.stderr)
     if hours > ASK_ABOVE_CORE_HOURS and not args.yes:
         raise ValueError(f"this grid is estimated at {hours:.1f} core-hours (more than {ASK_ABOVE_CORE_HOURS:g}); "
                          f"add --yes to start it, or run fewer cells (--envs, --models), seeds (--seeds) or the quick "
