@@ -79,10 +79,12 @@ def test_run_faithful_runs_every_cell_a_bench_at_a_time_and_commits_each(checkou
 
 def test_a_bench_that_ran_nothing_commits_nothing(checkout: Path):
     calls = run_script(checkout, "results/paper/run_ablations.sh", ran=0)
-    assert len(calls) == 18  # (b) to (h), (a) a seed at a time, (i), then (b) for concrete dropout a seed at a time
+    assert len(calls) == 28  # (b) to (h); (a), (a1) and (a2) a seed at a time; (i); (b) for concrete dropout likewise
     assert all("--profile paper --envs pendulum" in c for c in calls)
     assert calls[11].endswith("--models gp --seeds 4 --set model.gp_kernel=per_output --set model.gp_normalize=max_abs")
-    assert calls[12].endswith("--models concrete_dropout --n-seeds 5 --set model.dropout_masks=per_pass")
+    assert calls[12].endswith("--models gp --seeds 0 --set model.gp_normalize=max_abs")
+    assert calls[21].endswith("--models gp --seeds 4 --set model.gp_kernel=per_output")
+    assert calls[22].endswith("--models concrete_dropout --n-seeds 5 --set model.dropout_masks=per_pass")
     assert calls[-1].endswith("--models concrete_dropout --seeds 4 --set model.train.val_split=random")
     assert git(checkout, "log", "--format=%s").splitlines() == ["start"]
 

@@ -27,6 +27,12 @@ for seed in 0 1 2 3 4; do  # (a) our GP normalisation and per-output lengthscale
     ablation "our GP kernel and normalisation, seed $seed" --models gp --seeds $seed \
         --set model.gp_kernel=per_output --set model.gp_normalize=max_abs
 done
+for seed in 0 1 2 3 4; do  # (a1, a2): (a)'s two alone, our normalisation (about 19 min a seed), our kernels (33)
+    ablation "our GP normalisation, seed $seed" --models gp --seeds $seed --set model.gp_normalize=max_abs
+done
+for seed in 0 1 2 3 4; do
+    ablation "our GP kernel, seed $seed" --models gp --seeds $seed --set model.gp_kernel=per_output
+done
 ablation "one set of dropout masks per pass" --models concrete_dropout --n-seeds 5 \
     --set model.dropout_masks=per_pass  # (i) our masks: each MC pass one sampled network (about 1.5 core-hours)
 for seed in 0 1 2 3 4; do  # (b) for concrete dropout, a seed at a time (about 1.3 core-hours each)
