@@ -91,19 +91,7 @@ class InvertedDoublePendulumPaper(InvertedDoublePendulum):
     variant = "paper"
     xml_file = "inverted_double_pendulum_paper.xml"
     gym_id = "mbrl_mujoco/InvertedDoublePendulumPaper-v0"
-    obs_names = (
-        "x",
-        "sin_theta",
-        "sin_gamma",
-        "cos_theta",
-        "cos_gamma",
-        "x_dot",
-        "theta_dot",
-        "gamma_dot",
-        "constraint_x",
-        "constraint_theta",
-        "constraint_gamma",
-    )
+    obs_names = (*InvertedDoublePendulum.obs_names[:8], "constraint_x", "constraint_theta", "constraint_gamma")
     frame_skip = 1
 
     reset_noise = 0.1
