@@ -146,7 +146,7 @@ class _Forwarder(BaseObserver):
 
     def on_run_end(self, error: BaseException | None) -> None:
         if isinstance(error, KeyboardInterrupt):
-            return  # an interrupted cell stays 'running' in the store and restarts on the next run
+            return  # an interrupted cell stays 'running' in the store and the next run goes on with it
         self.on_run_start()
         if not self.ended:
             self.ended = True
