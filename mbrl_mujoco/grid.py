@@ -146,7 +146,7 @@ class _Forwarder(BaseObserver):
 
     def on_run_end(self, error: BaseException | None) -> None:
         if isinstance(error, KeyboardInterrupt):
-            return  # an interrupted cell stays 'running' in the store and the next run goes on with it
+            return  # no 'end': the driver marks the cell 'interrupted', and the next bench goes on with it
         self.on_run_start()
         if not self.ended:
             self.ended = True
