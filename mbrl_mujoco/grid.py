@@ -184,12 +184,23 @@ class CheckpointedRunner:
     folder: Path
 
     def __call__(self, config: Any, observers: list) -> None:
+        from mbrl_mujoco.loop import run_cell
+
+        run_cell(config, observers, self.checkpoint(config))
+
+    def checkpoint(self, config: Any):
+        """The `loop.Checkpoint` of the run of `config`."""
         from mbrl_mujoco.config import config_to_dict
-        from mbrl_mujoco.loop import Checkpoint, run_cell
+        from mbrl_mujoco.loop import Checkpoint
         from mbrl_mujoco.results import git_revision, hash_config
 
         digest = hash_config(config_to_dict(config))
-        run_cell(config, observers, Checkpoint(self.folder / f"{digest}.pkl", f"{digest}@{git_revision()}"))
+        return Checkpoint(self.folder / f"{digest}.pkl", f"{digest}@{git_revision()}")
+
+    def resumes_at(self, config: Any) -> int:
+        """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one."""
+        state = self.checkpoint(config).load()
+        return 0 if state is None else state["episodes"]
 
 
 def set_threads(threads: int) -> None:

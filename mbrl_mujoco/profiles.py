@@ -354,15 +354,17 @@ SIM_STEP_S = 1.2e-6
 """Seconds per MuJoCo step and degree of freedom of the oracle's rollouts (times 1 + nv)."""
 
 
-def cost_estimate(config: RunConfig) -> float:
+def cost_estimate(config: RunConfig, *, start: int = 0) -> float:
     """Core-seconds the cell `config` will take on one core (0.6 to 3 times the time nearly every cell of the
     committed stores took): its planning (H model calls a step, times the planner's rounds, on every step of every
     episode but the first, random one) and its training (up to max_epochs over the buffer after every episode),
-    from the constants above."""
+    from the constants above. With `start`, only the episodes from `start` on: a run that goes on from a
+    checkpoint holding `start` episodes."""
     task = get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
     steps = config.episode_steps or task.horizon
-    rows = [min(config.buffer_size, k * steps) for k in range(1, config.episodes)]  # buffer before each planned episode
+    # the buffer before each planned episode left to run
+    rows = [min(config.buffer_size, k * steps) for k in range(max(start, 1), config.episodes)]
     planned = len(rows) * steps
     fixed = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # per model call
     cls = model_class(model.name)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -272,10 +273,10 @@ def paused_checkpointed_runner(config, observers) -> None:
     CheckpointedRunner(Path(os.environ["CHECKPOINTS"]))(config, [*observers, _pause(config)])
 
 
-def test_a_killed_cell_resumes_after_its_last_episode(tmp_path):
+def test_a_killed_cell_resumes_after_its_last_episode(tmp_path, capsys):
     """SIGKILL a bench in the pause after a cell's first episode; the rerun (bench's default runner, its checkpoints
     beside the store) reports the saved episode again without running it, runs the rest, and stores what an
-    uninterrupted bench stores."""
+    uninterrupted bench stores. Before it, a dry run estimates only the episodes left."""
     killed, clean = tmp_path / "killed.db", tmp_path / "clean.db"
     checkpoints = tmp_path / "killed.db.checkpoints"
     grid_args = dict(envs="pendulum", models="det_nn", episodes=4)
@@ -287,6 +288,15 @@ def test_a_killed_cell_resumes_after_its_last_episode(tmp_path):
     _kill_when(proc, lambda: killed.exists() and list(checkpoints.glob("*.pkl")) and len(_wall_of_episodes(killed)) == 2,
                "the cell never finished its first episode")
     first_episode = _wall_of_episodes(killed)
+
+    # Its estimate is of the episodes its checkpoint does not hold.
+    from mbrl_mujoco.profiles import cost_estimate
+
+    assert cli_main(bench_args(killed, "--dry-run", **grid_args)) == 0
+    [line, _] = capsys.readouterr().out.splitlines()
+    [cell] = _cells(["pendulum"], ["det_nn"], 4)
+    assert "4 episodes (1 in its checkpoint)" in line
+    assert line.split()[-2] == f"{cost_estimate(cell.config, start=1) / 3600:.2f}"
 
     out = subprocess.run(command(killed), cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
@@ -720,6 +730,11 @@ def test_cost_estimate_scales_with_the_work():
         return cost_estimate(resolve_config(env, model, profile=profile, device="cpu", **{"seeds": (0,), **kw}))
 
     assert cost("pendulum", "det_nn", episodes=1) == 0  # the first episode is random: nothing planned or fitted
+    for model in ("det_nn", "concrete_dropout", "gp", "oracle"):  # a resumed run costs what its first part did not
+        config = resolve_config("reacher", model, profile="paper", device="cpu", seeds=(0,))
+        done = cost_estimate(replace(config, episodes=20))
+        assert cost_estimate(config, start=20) == pytest.approx(cost_estimate(config) - done)
+        assert cost_estimate(config, start=config.episodes) == 0
     one, five = cost("pendulum", "det_ensemble"), cost("pendulum", "det_ensemble", seeds=range(5))
     assert 1.5 < five / one < 5  # seeds in lockstep share each call's fixed cost
     assert cost("pendulum", "gp", overrides={"model.gp_kernel": "per_output"}) > 2 * cost("pendulum", "gp")

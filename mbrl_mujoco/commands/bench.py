@@ -145,9 +145,9 @@ def main(args: argparse.Namespace) -> int:
             grid.import_ray()
         results = Path(args.results)
         if args.dry_run:
-            print_plan(cells, results, force=args.force)
+            print_plan(cells, results, runner, force=args.force)
             return 0
-        check_cost(cells, results, args)
+        check_cost(cells, results, runner, args)
         if args.results == DEFAULT_RESULTS:
             results.parent.mkdir(parents=True, exist_ok=True)  # only the default folder is made for the user
         store = ResultsStore(results)
@@ -195,34 +195,49 @@ def planned(cells, results: Path, *, force: bool):
         return grid.schedule(store, cells, force=force)
 
 
-def print_plan(cells, results: Path, *, force: bool) -> None:
-    """--dry-run: each cell still to run with its estimated work, then the totals."""
-    from mbrl_mujoco.profiles import cost_estimate
-
+def print_plan(cells, results: Path, runner: Callable, *, force: bool) -> None:
+    """--dry-run: each cell still to run with its estimated work (of the episodes its checkpoint does not hold),
+    then the totals."""
     plan = planned(cells, results, force=force)
-    costs = [cost_estimate(cell.config) / 3600 for cell in plan.to_run]
+    starts = [resumes_at(runner, cell) for cell in plan.to_run]
+    costs = [remaining_cost(cell, start) for cell, start in zip(plan.to_run, starts)]
     width = max((len(cell.label) for cell in plan.to_run), default=10)
-    for cell, cost in zip(plan.to_run, costs):
+    for cell, start, cost in zip(plan.to_run, starts, costs):
         seeds = ",".join(map(str, cell.seeds))
-        print(f"  {cell.label:<{width}}  seeds {seeds:<10} {cell.episodes:>4} episodes  {cost:6.2f} core-hours")
+        resumed = f" ({start} in its checkpoint)" if start else ""
+        print(f"  {cell.label:<{width}}  seeds {seeds:<10} {cell.episodes:>4} episodes{resumed}  {cost:6.2f} core-hours")
     taken = f", {len(plan.taken)} being run by another bench" if plan.taken else ""
     print(f"bench: would run {len(plan.to_run)} cells, estimated at {sum(costs):.1f} core-hours ({ESTIMATE_BAND}); "
           f"{len(plan.done)} finished earlier{taken}; results in {results}")
 
 
-def check_cost(cells, results: Path, args: argparse.Namespace) -> None:
-    """Print the estimated work of the cells still to run (all of them when the store does not exist yet); refuse,
-    with ValueError, to start more than ASK_ABOVE_CORE_HOURS of it without --yes."""
-    from mbrl_mujoco.profiles import cost_estimate
-
+def check_cost(cells, results: Path, runner: Callable, args: argparse.Namespace) -> None:
+    """Print the estimated work of the cells still to run (all of them when the store does not exist yet), less
+    the episodes their checkpoints hold; refuse, with ValueError, to start more than ASK_ABOVE_CORE_HOURS of it
+    without --yes."""
     cells = planned(cells, results, force=args.force).to_run
-    hours = sum(cost_estimate(cell.config) for cell in cells) / 3600
+    hours = sum(remaining_cost(cell, resumes_at(runner, cell)) for cell in cells)
     print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's ({ESTIMATE_BAND})",
           file=sys.stderr)
     if hours > ASK_ABOVE_CORE_HOURS and not args.yes:
         raise ValueError(f"this grid is estimated at {hours:.1f} core-hours (more than {ASK_ABOVE_CORE_HOURS:g}); "
                          f"add --yes to start it, or run fewer cells (--envs, --models), seeds (--seeds) or the quick "
                          f"profile (--profile quick)")
+
+
+def resumes_at(runner: Callable, cell) -> int:
+    """The episodes of `cell` that `runner` will not run again: those its checkpoint holds under bench's own
+    runner, none under any other."""
+    from mbrl_mujoco.grid import CheckpointedRunner
+
+    return runner.resumes_at(cell.config) if isinstance(runner, CheckpointedRunner) else 0
+
+
+def remaining_cost(cell, start: int) -> float:
+    """Estimated core-hours of `cell`'s episodes from `start` on."""
+    from mbrl_mujoco.profiles import cost_estimate
+
+    return cost_estimate(cell.config, start=start) / 3600
 
 
 class GridProgress:
