@@ -4,7 +4,9 @@ both kernel layouts (one shared kernel per seed, one per output) and both faithf
 from __future__ import annotations
 
 import math
+import pickle
 
+import numpy as np
 import pytest
 import torch
 
@@ -262,6 +264,37 @@ def test_mean_without_variance_equals_mean_with_variance(kernel):
     assert full.mean.dtype == full.epistemic.dtype == full.aleatoric.dtype == torch.float32
     assert full.mean.shape == full.epistemic.shape == full.aleatoric.shape == (2, 30, 3)
     assert (full.epistemic >= 0).all()
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("mode", ["faithful", "fitted"])
+def test_a_pickle_holds_the_data_not_the_factor_and_predicts_the_same(mode, kernel):
+    # A checkpoint of a GP cell: the posterior is rebuilt on unpickling, bit for bit, from a file a fraction of the
+    # N × N Cholesky factors' size.
+    n, in_dim, out_dim = 600, 4, 3
+    x, y = random_data((0, 1), n, in_dim, out_dim)
+    q = torch.randn(2, 30, in_dim, dtype=F64)
+    model = make_gp(mode, (0, 1), in_dim=in_dim, out_dim=out_dim, iters=5, kernel=kernel)
+    model.fit(x, y)
+    data = pickle.dumps(model)
+    factors_bytes = model._posterior["chol"].numel() * 8
+    assert len(data) < factors_bytes / 5
+    restored = pickle.loads(data)
+    for got, want in zip(restored.predict(q), model.predict(q)):
+        assert torch.equal(got, want)
+    assert torch.equal(restored.jitter, model.jitter)
+    x2, y2 = random_data((0, 1), n, in_dim, out_dim, seed=2)  # and it goes on fitting as the original would
+    got, want = restored.fit(x2, y2), model.fit(x2, y2)
+    np.testing.assert_array_equal(got.train_loss, want.train_loss)
+    np.testing.assert_array_equal(got.epochs, want.epochs)
+    for got, want in zip(restored.predict(q), model.predict(q)):
+        assert torch.equal(got, want)
+
+
+def test_an_unfitted_pickle_stays_unfitted():
+    restored = pickle.loads(pickle.dumps(make_gp()))
+    with pytest.raises(RuntimeError, match="before fit"):
+        restored.predict(GRID)
 
 
 @pytest.mark.parametrize("kernel, normalize", [("per_output", "max_abs"), ("shared", "mean_std")])

@@ -103,7 +103,8 @@ class GaussianProcess(DynamicsModel):
 
     Hyperparameters are `(S × K × in)` lengthscales and `(S × K)` signal and noise variances. After `fit`, the
     model keeps only what prediction needs: the scaled training inputs, α = K⁻¹Y (`N × out` per shared kernel,
-    `N × 1` per output's kernel), and the float64 Cholesky factor L of each kernel matrix for the variance.
+    `N × 1` per output's kernel), and the float64 Cholesky factor L of each kernel matrix for the variance;
+    a pickle leaves these out and keeps the data they were built from, and unpickling rebuilds them.
     `jitter` `(S × K)` records the diagonal jitter the last factorisation needed (0 where none).
     """
 
@@ -146,6 +147,7 @@ class GaussianProcess(DynamicsModel):
             self.log_noise = torch.full(shape, math.log(FAITHFUL_NOISE), **f64)
         self.jitter = torch.zeros(shape, **f64)
         self._posterior: dict[str, torch.Tensor] | None = None
+        self._data: tuple[torch.Tensor, torch.Tensor] | None = None  # what the posterior was conditioned on
 
     # ------------------------------------------------------------------------------------------------ hyperparameters
 
@@ -181,6 +183,27 @@ class GaussianProcess(DynamicsModel):
         as64 = dict(device=self.device, dtype=torch.float64)
         x, y = inputs.to(**as64), targets.to(**as64)
         self._posterior = None  # free the previous factor before building the new one
+        steps = self._optimise(*self._normalise(x, y)[:2]) if self.fitted_mode else 0
+        nll = self._condition(x, y)
+        return FitReport(
+            epochs=np.full(self.n_seeds, steps),
+            train_loss=nll.mean(dim=1).cpu().numpy(),
+            val_loss=np.full(self.n_seeds, np.nan),
+        )
+
+    def __getstate__(self) -> dict:
+        # A pickle (a cell's checkpoint) holds the data the posterior was conditioned on, not the posterior: the
+        # Cholesky factors are N × N float64 per kernel (32 MB at a 2000-row buffer), the data a few hundred kB.
+        return {**self.__dict__, "_posterior": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._data is not None:
+            self._condition(*self._data)  # the same operations on the same numbers: the same posterior
+
+    def _normalise(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, Standardizer,
+                                                                     Standardizer, torch.Tensor]:
+        """`x`, `y` (float64) in the kernels' units: `(xn, yn, x_scaler, y_scaler, centre)`, with xn centred."""
         if self.fitted_mode or self.config.standardize:
             x_scaler, y_scaler = Standardizer.fit(x), Standardizer.fit(y)
         elif self.config.gp_normalize == "mean_std":
@@ -191,12 +214,13 @@ class GaussianProcess(DynamicsModel):
         # Distances are translation invariant; centring keeps ‖x̃‖² small, so that the matmul form of the squared
         # distance, ‖x‖² + ‖z‖² − 2x·z, loses little to cancellation.
         centre = xn.mean(dim=1, keepdim=True)
-        xn = xn - centre
+        return xn - centre, yn, x_scaler, y_scaler, centre
 
-        steps = 0
-        if self.fitted_mode:
-            steps = self._optimise(xn, yn)
-
+    def _condition(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Condition every kernel on `x (S × N × in)`, `y (S × N × out)` (float64) under the current
+        hyperparameters: sets the posterior, `jitter` and the data kept for pickling; returns the negative log
+        marginal likelihood per training point `(S × out)`."""
+        xn, yn, x_scaler, y_scaler, centre = self._normalise(x, y)
         n_seeds, n, out, kernels = self.n_seeds, x.shape[1], self.out_dim, self.n_kernels
         weight = math.sqrt(5.0) / self.lengthscale  # (S × K × in): x̃ = x · √5 / ℓ, so r = ‖x̃ − z̃‖
         z = (xn[:, None] * weight[:, :, None]).flatten(0, 1)  # (G × N × in)
@@ -212,7 +236,6 @@ class GaussianProcess(DynamicsModel):
             else:
                 bad = [(int(s), int(o)) for s, o in (self.jitter > 0).nonzero()]
                 warnings.warn(f"GP kernel matrices needed diagonal jitter (seed, output): {bad}; see model.jitter")
-        nll = _nll_per_point(y_cols, alpha, chol).view(n_seeds, out)  # per seed and output dimension
 
         # α in the data's units with σ_f² folded in: mean = y_shift + Σ_n c(x, z_n) α'_n, c the unit-variance kernel.
         y_std = y_scaler.std.squeeze(1)  # (S × out)
@@ -232,11 +255,8 @@ class GaussianProcess(DynamicsModel):
             "signal": signal.view(n_seeds, kernels),                          # (S × K) float64
             "noise": noise.view(n_seeds, kernels),                            # (S × K) float64
         }
-        return FitReport(
-            epochs=np.full(n_seeds, steps),
-            train_loss=nll.mean(dim=1).cpu().numpy(),
-            val_loss=np.full(n_seeds, np.nan),
-        )
+        self._data = (x, y)
+        return _nll_per_point(y_cols, alpha, chol).view(n_seeds, out)
 
     def _optimise(self, xn: torch.Tensor, yn: torch.Tensor) -> int:
         """`config.gp_fit_iters` Adam steps on every kernel's negative log marginal likelihood (per point; a shared
