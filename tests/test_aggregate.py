@@ -250,6 +250,18 @@ def test_the_bold_iqm_is_among_the_rows_of_the_most_tasks(tmp_path):
     assert "among the rows counted on the most tasks" in section
 
 
+def test_the_figure_names_the_tasks_of_a_row_scored_on_fewer(tmp_path):
+    from mbrl_mujoco.viz import plots
+
+    known = {k: v for k, v in KNOWN.items() if k != ("reacher", "det_ensemble")}
+    cells = cells_of(fill(tmp_path / "k.db", known))
+    fig = plots.figure_aggregate(aggregate.aggregate_group(cells), list(dict.fromkeys(c.row for c in cells)))
+    left, right = fig.axes[:2]
+    labels = [t.get_text() for t in left.get_yticklabels()]  # hopper has no oracle: the widest row has two tasks
+    assert labels == ["Deterministic NN", "Deterministic Ensemble (pendulum)"]
+    assert [t.get_text() for t in right.get_xticklabels()] == labels
+
+
 def test_a_group_of_one_task_gets_no_aggregate(tmp_path):
     one = {k: v for k, v in KNOWN.items() if k[0] == "pendulum"}
     path = fill(tmp_path / "one.db", one)

@@ -173,8 +173,10 @@ def figure_compute(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequ
 def figure_aggregate(agg, rows: Sequence[Row]):
     """The aggregate over tasks of one group (`aggregate.GroupAggregate`): left, each learnt row's IQM of the
     normalised scores with its stratified-bootstrap 95 % interval (a horizontal interval per row, in the model's
-    colour); right, the probability-of-improvement matrix P(row > column) as a heatmap with its numbers."""
-    labels = [row_label(r.row) for r in agg.rows]
+    colour); right, the probability-of-improvement matrix P(row > column) as a heatmap with its numbers. A row
+    scored on fewer tasks than the widest names them, as its IQM is over those alone."""
+    widest = max(len(r.tasks) for r in agg.rows)
+    labels = [row_label(r.row) + ("" if len(r.tasks) == widest else f" ({', '.join(r.tasks)})") for r in agg.rows]
     n = len(agg.rows)
     with plt.rc_context(STYLE):
         fig, (left, right) = plt.subplots(1, 2, figsize=(4.0 + 0.55 * n + 3.2, 0.45 * n + 1.8), layout="constrained",
