@@ -344,7 +344,7 @@ class GaussianProcess(DynamicsModel):
 
 
 def _global_scalar(data: torch.Tensor) -> Standardizer:
-    """The faithful normalisation: `data (S × N × d)` divided by one scalar per seed, its largest |value|
+    """Our normalisation (`max_abs`): `data (S × N × d)` divided by one scalar per seed, its largest |value|
     (1 where the data are all zero), with no shift."""
     scale = data.abs().amax(dim=(1, 2), keepdim=True)
     scale = torch.where(scale > 0, scale, torch.ones_like(scale)).expand(-1, 1, data.shape[2])
