@@ -291,6 +291,15 @@ def test_a_pickle_holds_the_data_not_the_factor_and_predicts_the_same(mode, kern
         assert torch.equal(got, want)
 
 
+def test_a_pickle_from_before_the_data_was_kept_loads_with_its_posterior():
+    model = make_gp()
+    model.fit(*toy())
+    old_state = {k: v for k, v in model.__dict__.items() if k != "_data"}  # the posterior, as pickles held it
+    restored = GaussianProcess.__new__(GaussianProcess)
+    restored.__setstate__(old_state)
+    assert torch.equal(restored.predict(GRID).mean, model.predict(GRID).mean)
+
+
 def test_an_unfitted_pickle_stays_unfitted():
     restored = pickle.loads(pickle.dumps(make_gp()))
     with pytest.raises(RuntimeError, match="before fit"):

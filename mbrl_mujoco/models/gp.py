@@ -197,7 +197,7 @@ class GaussianProcess(DynamicsModel):
         return {**self.__dict__, "_posterior": None}
 
     def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
+        self.__dict__.update({"_data": None, **state})  # (a pickle from before 74949b3 holds its posterior instead)
         if self._data is not None:
             self._condition(*self._data)  # the same operations on the same numbers: the same posterior
 
