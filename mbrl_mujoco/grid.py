@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
+from mbrl_mujoco.machine import platform_info
 from mbrl_mujoco.results import CellTaken, ResultsStore, StoreError, StoreWriter, error_text, writer_is_alive
 
 CellRunner = Callable[[Any, list], None]
@@ -109,14 +110,16 @@ def schedule(store: ResultsStore, cells: Sequence[Cell], *, force: bool = False)
 class Message:
     """What a worker tells the driver about cell `index`: kind ∈ {start, episode, end}.
 
-    `episode` carries the EpisodeEvent (with `timing["wall"]` measured in the worker); `end` carries the error
-    text (None when the cell finished).
+    `start` carries the worker's platform (`machine.platform_info`, its own threads and, under Ray, its own
+    machine); `episode` the EpisodeEvent (with `timing["wall"]` measured in the worker); `end` the error text
+    (None when the cell finished).
     """
 
     index: int
     kind: str
     event: EpisodeEvent | None = None
     error: str | None = None
+    platform: dict[str, Any] | None = None
     time: float = field(default_factory=time.time)
 
 
@@ -134,7 +137,7 @@ class _Forwarder(BaseObserver):
         if not self.started:
             self.started = True
             self._last = time.perf_counter()
-            self.put(Message(self.index, "start"))
+            self.put(Message(self.index, "start", platform=platform_info()))
 
     def on_episode(self, event: EpisodeEvent) -> None:
         self.on_run_start()
@@ -647,8 +650,9 @@ class Driver:
     def report(self, message: Message) -> None:
         index, cell = message.index, self.cells[message.index]
         outcome = self.outcomes[index]
-        if message.kind == "start":
-            pass  # the cell's run was created when it was claimed
+        if message.kind == "start":  # the cell's run was created when it was claimed, with the driver's platform
+            if message.platform is not None:
+                self.writers[index].on_platform(message.platform)
         elif message.kind == "episode":
             self.writers[index].on_episode(message.event)
             outcome.episodes += 1

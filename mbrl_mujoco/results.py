@@ -10,14 +10,16 @@ Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA applica
 
     runs(id, env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds, versions_json, git_rev,
          device, host, pid, status ∈ {running, done, failed, interrupted}, error, started_at, finished_at,
-         time_planning, time_training, time_simulation, time_wall, checksum)
+         time_planning, time_training, time_simulation, time_wall, platform_json, checksum)
     episodes(run_id, seed, episode, return, wall_s, timing_json, diagnostics_json, checksum)
         PRIMARY KEY (run_id, seed, episode)
 
 Every row carries a checksum of its other columns (`row_checksum`), checked whenever it is read, and SQLite's
 integrity check runs on every opening: a damaged file (a flipped bit, a tampered value) is refused with an error
-naming it, never read as a different result. Version 1 (no checksums, no 'interrupted') is read as it is and
-upgraded in one transaction the first time it is opened for writing.
+naming it, never read as a different result. `platform_json` is the machine the run computed on
+(`machine.platform_info`: CPU, vector extensions, BLAS, threads). Older versions (1: no checksums, no
+'interrupted'; 2: no platform) are read as they are and upgraded in one transaction the first time they are opened
+for writing.
 """
 
 from __future__ import annotations
@@ -43,9 +45,10 @@ import numpy as np
 
 from mbrl_mujoco.config import IDENTITY_EXEMPT, canonical_json, config_from_dict, config_to_dict, hash_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
+from mbrl_mujoco.machine import platform_info
 
-SCHEMA_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 """Schema versions this release reads; a writable opening upgrades an older one to SCHEMA_VERSION."""
 APPLICATION_ID = 0x4D42524C  # "MBRL": tells our stores apart from any other SQLite file
 STATUSES = ("running", "done", "failed", "interrupted")
@@ -81,6 +84,7 @@ CREATE TABLE runs (
     time_training REAL,
     time_simulation REAL,
     time_wall REAL,
+    platform_json TEXT,
     checksum TEXT
 );
 CREATE INDEX runs_cell ON runs (env, model, backend, profile, config_hash);
@@ -116,10 +120,17 @@ def transaction(conn: sqlite3.Connection):
 COLUMNS = {
     "runs": ("id", "env", "model", "backend", "profile", "config_hash", "config_json", "seeds_json", "n_seeds",
              "versions_json", "git_rev", "device", "host", "pid", "status", "error", "started_at", "finished_at",
-             "time_planning", "time_training", "time_simulation", "time_wall"),
+             "time_planning", "time_training", "time_simulation", "time_wall", "platform_json"),
     "episodes": ("run_id", "seed", "episode", "return", "wall_s", "timing_json", "diagnostics_json"),
 }
 """The columns of each table of the schema, checked on opening."""
+ADDED_IN = {"platform_json": 3}
+"""Columns added after version 1, with the version that added them."""
+
+
+def columns(table: str, version: int) -> tuple[str, ...]:
+    """The columns of `table` in a store of schema `version` (what its checksums cover), in `COLUMNS` order."""
+    return tuple(c for c in COLUMNS[table] if ADDED_IN.get(c, 1) <= version)
 
 
 class StoreError(Exception):
@@ -215,6 +226,8 @@ class RunRecord:
     time_training: float | None
     time_simulation: float | None
     time_wall: float | None
+    platform: dict[str, Any] | None = None
+    """The machine the run computed on (`machine.platform_info`); None for runs stored before it was recorded."""
 
     @property
     def cell(self) -> tuple[str, str, str, str]:
@@ -354,9 +367,9 @@ class ResultsStore:
                 "a new store"
             )
         try:
-            for table, expected in COLUMNS.items():
+            for table in COLUMNS:
                 have = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
-                expected += ("checksum",) if version >= 2 else ()
+                expected = columns(table, version) + (("checksum",) if version >= 2 else ())
                 if missing := [c for c in expected if c not in have]:
                     raise StoreError(f"results store {self.path} is damaged: its table {table} lacks the columns "
                                      f"{', '.join(missing)}; restore the file from a copy")
@@ -379,8 +392,10 @@ class ResultsStore:
                 raise
 
     def _upgrade(self, conn: sqlite3.Connection) -> None:
-        """Version 1 → 2 in one transaction: both tables rebuilt (SQLite cannot change a CHECK constraint in place)
-        with 'interrupted' among the statuses and every row's checksum; run ids and their sequence are kept."""
+        """An older version to SCHEMA_VERSION in one transaction: both tables rebuilt (SQLite cannot change a
+        CHECK constraint in place: version 1 lacks 'interrupted') with the columns added since empty, and every
+        row's checksum made anew; run ids and their sequence are kept."""
+        old = self.version
         conn.execute("PRAGMA foreign_keys = OFF")  # it cannot change inside a transaction
         try:
             with self._transaction(f"the upgrade to schema version {SCHEMA_VERSION}", conn):
@@ -390,8 +405,8 @@ class ResultsStore:
                     conn.execute(f"ALTER TABLE {table} RENAME TO old_{table}")
                 for statement in filter(str.strip, _SCHEMA.split(";")):
                     conn.execute(statement)
-                for table, columns in COLUMNS.items():
-                    names = ", ".join(columns)
+                for table in COLUMNS:
+                    names = ", ".join(columns(table, old))
                     conn.execute(f"INSERT INTO {table} ({names}) SELECT {names} FROM old_{table}")
                     conn.execute(f"DROP TABLE old_{table}")
                     _seal(conn, table)
@@ -451,10 +466,12 @@ class ResultsStore:
         seeds: Iterable[int],
         config_hash: str | None = None,
         device: str | None = None,
+        platform: dict[str, Any] | None = None,
         replaces: Iterable[int] = (),
         claim: bool = False,
     ) -> int:
-        """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS.
+        """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS; `platform` is
+        where it computes (`machine.platform_info`), which a worker elsewhere can correct (`set_platform`).
 
         `replaces`: ids of runs (a failed attempt of the same cell, or the finished runs that `--force` redoes)
         deleted, with their episodes, in the same transaction. With `claim`, the insertion claims the cell variant
@@ -480,17 +497,24 @@ class ResultsStore:
             self._delete(conn, replaced)
             cur = conn.execute(
                 "INSERT INTO runs (env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds,"
-                " versions_json, git_rev, device, host, pid, status, started_at)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?)",
+                " versions_json, git_rev, device, host, pid, status, started_at, platform_json)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?, ?)",
                 (
                     cell["env"], cell["model"], cell["backend"], cell["profile"],
                     config_hash, canonical_json(config), json.dumps(seeds), len(seeds),
                     json.dumps(package_versions()), git_revision(), device, socket.gethostname(), os.getpid(),
-                    time.time(),
+                    time.time(), None if platform is None else canonical_json(platform),
                 ),
             )
             _seal(conn, "runs", "id = ?", (cur.lastrowid,))
         return int(cur.lastrowid)
+
+    def set_platform(self, run_id: int, platform: dict[str, Any]) -> None:
+        """Record where run `run_id` computes: the worker's own `machine.platform_info`, which differs from the
+        driver's in its threads, or its machine under Ray."""
+        with self._transaction(f"the platform of run {run_id}") as conn:
+            conn.execute("UPDATE runs SET platform_json = ? WHERE id = ?", (canonical_json(platform), run_id))
+            _seal(conn, "runs", "id = ?", (run_id,))
 
     def add_episode(
         self,
@@ -600,7 +624,7 @@ class ResultsStore:
 
     def _verified(self, row: sqlite3.Row, table: str, what: str) -> sqlite3.Row:
         """`row` once its checksum matches (stores of version 2 on); StoreError naming the file and the row if not."""
-        if self.version >= 2 and row["checksum"] != row_checksum(row[column] for column in COLUMNS[table]):
+        if self.version >= 2 and row["checksum"] != row_checksum(row[c] for c in columns(table, self.version)):
             raise StoreError(f"results store {self.path} is damaged: {what} does not match its checksum; restore "
                              "the file from a copy (a committed store: git checkout)")
         return row
@@ -672,6 +696,8 @@ def _decode_run(row: sqlite3.Row, path: Path) -> RunRecord:
         pid=row["pid"], status=row["status"], error=row["error"], started_at=row["started_at"],
         finished_at=row["finished_at"], time_planning=row["time_planning"], time_training=row["time_training"],
         time_simulation=row["time_simulation"], time_wall=row["time_wall"],
+        platform=None if "platform_json" not in row.keys() or row["platform_json"] is None
+        else _json_column(row, "platform_json", path, what),
     )
 
 
@@ -736,7 +762,8 @@ class StoreWriter(BaseObserver):
     `cell` overrides the cell keys read from the configuration; `config_hash` overrides `hash_config(config)`;
     `replaces` are run ids deleted when this run starts and `claim` claims the cell (see `ResultsStore.start_run`).
     A run ended by Ctrl-C is marked interrupted; a store that cannot record a failure (a full disk) leaves the
-    run 'running', which the next bench replaces.
+    run 'running', which the next bench replaces. The run's platform is this process's (`on_platform` records a
+    worker's instead).
     """
 
     def __init__(
@@ -767,9 +794,15 @@ class StoreWriter(BaseObserver):
         # since they are what the grid hashed to decide what is done.
         self.run_id = self.store.start_run(
             cell=self.cell, config=self.config, seeds=self.seeds, config_hash=self.config_hash, device=self.device,
-            replaces=self.replaces, claim=self.claim,
+            platform=platform_info(), replaces=self.replaces, claim=self.claim,
         )
         self._last = time.perf_counter()
+
+    def on_platform(self, platform: dict[str, Any]) -> None:
+        """The platform of the process that runs the loop, where that is another one (a bench's worker)."""
+        if self.run_id is None:
+            raise RuntimeError("StoreWriter.on_platform before on_run_start")
+        self.store.set_platform(self.run_id, platform)
 
     def on_episode(self, event: EpisodeEvent) -> None:
         if self.run_id is None:

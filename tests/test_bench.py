@@ -38,7 +38,8 @@ def fake_return(env: str, model: str, seed: int, episode: int) -> float:
 
 def fake_runner(config, observers) -> None:
     """Reports `config.episodes` episodes of made-up returns; FAKE_FAIL='env/model' fails; each episode takes
-    FAKE_SLEEP seconds (default 0)."""
+    FAKE_SLEEP seconds (default 0). With FAKE_HOLD=PATH, before episode 1 it waits until PATH exists (at most two
+    minutes): a bench that cannot finish before a test has signalled it."""
     from mbrl_mujoco.config import config_to_dict
 
     seeds = list(config.seeds)
@@ -47,6 +48,10 @@ def fake_runner(config, observers) -> None:
     for episode in range(config.episodes):
         if os.environ.get("FAKE_FAIL") == f"{config.env}/{config.model.name}" and episode == 1:
             raise FloatingPointError("model diverged: NaN in the training loss")
+        deadline = time.time() + 120
+        while episode == 1 and "FAKE_HOLD" in os.environ and not Path(os.environ["FAKE_HOLD"]).exists() \
+                and time.time() < deadline:
+            time.sleep(0.05)
         time.sleep(float(os.environ.get("FAKE_SLEEP", "0")))
         returns = np.array([fake_return(config.env, config.model.name, s, episode) for s in seeds])
         event = EpisodeEvent(
@@ -118,6 +123,18 @@ def test_grid_runs_every_cell_and_records_a_failure(tmp_path, monkeypatch, capsy
     assert [r[3] for r in after] == ["done"] * 4
     rows = episodes_of(db)
     assert len(rows) == len(set(r[:4] for r in rows)) == 4 * 2 * 3
+
+
+def test_a_run_records_the_platform_of_the_worker_that_ran_it(tmp_path, monkeypatch):
+    """The worker's threads (as `--threads` set them, not the driver's) and the kernel variables it ran under."""
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    monkeypatch.setenv("MKL_CBWR", "COMPATIBLE")
+    db = tmp_path / "r.db"
+    assert cli_main(bench_args(db, "--workers", "1", "--threads", "1", "--cell-runner", "test_bench:fake_runner",
+                               envs="pendulum", models="det_nn")) == 0
+    with ResultsStore(db, readonly=True) as store:
+        [run] = store.runs()
+    assert run.platform["torch"]["threads"] == 1 and run.platform["environment"]["MKL_CBWR"] == "COMPATIBLE"
 
 
 def test_force_redoes_everything(tmp_path, monkeypatch):

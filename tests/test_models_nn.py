@@ -500,7 +500,8 @@ def test_per_row_masks_at_prediction():
     prediction = model.predict(same)
     assert not torch.equal(prediction.mean[:, 0], prediction.mean[:, 1])
     shared = models["per_pass"].predict(same)
-    torch.testing.assert_close(shared.mean, shared.mean[:, :1].expand_as(shared.mean), rtol=0, atol=0)
+    # The same to rounding: rows of one product may go through different micro-kernels (under MKL_CBWR=AVX2 here).
+    torch.testing.assert_close(shared.mean, shared.mean[:, :1].expand_as(shared.mean), rtol=1e-13, atol=1e-15)
     replay = []
     for state in states:
         g = torch.Generator().manual_seed(0)
@@ -561,10 +562,14 @@ def test_the_planners_imagine_predicts_what_predict_does(name, standardize, monk
     assert fast.shape == (2, 200, 15, 3) and fast.dtype == F64
     torch.testing.assert_close(fast, slow, rtol=1e-12, atol=1e-12)
     assert torch.equal(score(task, obs, actions, fast).argmax(1), score(task, obs, actions, slow).argmax(1))
-    # In blocks of sequences (7 blocks of 28 or 29), the same numbers.
+    # In blocks of sequences (7 blocks of 28 or 29), the same numbers to rounding and the same choice: not bit for
+    # bit, since MKL may pick another kernel for another number of columns (it does on AMD CPUs, and here under
+    # MKL_CBWR=AVX2), which sums in another order.
     whole = 2 * model.members * (16 + 1) * 200 * 8  # the first layer's activations: S·E·(h₁ + 1) × N, float64
     monkeypatch.setattr(mlp, "ROLLOUT_BLOCK_BYTES", whole // 7 + 1)
-    assert torch.equal(model.imagine(obs, actions), fast)
+    blocked = model.imagine(obs, actions)
+    torch.testing.assert_close(blocked, fast, rtol=1e-12, atol=1e-12)
+    assert torch.equal(score(task, obs, actions, blocked).argmax(1), score(task, obs, actions, fast).argmax(1))
     # The layers are kept between calls, and made again when the weights or the scalers change.
     model.fit(x, 0.5 * torch.cos(x[..., :3]) - 0.2)
     with torch.no_grad():

@@ -111,11 +111,15 @@ def test_a_head_that_would_listen_beyond_loopback_is_refused(monkeypatch):
 
 
 def node_recording_runner(config, observers) -> None:
-    """test_bench's fake runner, after writing which Ray node runs the cell (in the folder $MBRL_TEST_NODE_LOG); it
-    takes a second, so that the cells overlap and both nodes get some."""
+    """test_bench's fake runner, after writing which Ray node runs the cell (in the folder $MBRL_TEST_NODE_LOG) and
+    waiting (at most a minute) until two cells have started: two cells at once, of one CPU each, are on both nodes
+    of one CPU each, however fast the first would have finished."""
     node = ray.get_runtime_context().get_node_id()
-    Path(os.environ[NODE_LOG], f"{config.env}-{config.model.name}").write_text(node)
-    time.sleep(1.0)
+    log = Path(os.environ[NODE_LOG])
+    log.joinpath(f"{config.env}-{config.model.name}").write_text(node)
+    deadline = time.time() + 60
+    while len(list(log.iterdir())) < 2 and time.time() < deadline:
+        time.sleep(0.05)
     fake_runner(config, observers)
 
 

@@ -6,6 +6,7 @@ import json
 import sqlite3
 
 import numpy as np
+import torch
 import pytest
 
 from mbrl_mujoco.config import config_hash, config_to_dict
@@ -71,6 +72,8 @@ def test_writer_records_the_run_and_each_episode(tmp_path, config):
         assert run.config == json.loads(json.dumps(config_to_dict(config)))
         assert run.seeds == SEEDS and run.device == "cpu"
         assert run.versions["torch"] and run.versions["mujoco"] and run.versions["numpy"] and run.versions["gymnasium"]
+        assert run.platform["torch"]["threads"] == torch.get_num_threads() and run.platform["torch"]["blas"]
+        assert run.platform["cpu"] and run.platform["torch"]["cpu_capability"] in ("DEFAULT", "AVX2", "AVX512")
         writer.on_episode(event(0, one_step_mse=[np.nan, np.nan]))
         writer.on_episode(event(1, (3.0, 4.0), one_step_mse=[0.5, 0.25]))
         writer.on_run_end(None)

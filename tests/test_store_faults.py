@@ -18,7 +18,8 @@ import pytest
 
 from mbrl_mujoco import grid
 from mbrl_mujoco.events import EpisodeEvent
-from mbrl_mujoco.results import SCHEMA_VERSION, ResultsStore, StoreError, StoreWriteError, StoreWriter, row_checksum
+from mbrl_mujoco.results import (SCHEMA_VERSION, ResultsStore, StoreError, StoreWriteError, StoreWriter, columns,
+                                  row_checksum)
 from mbrl_mujoco.statistics import summarize
 from mbrl_mujoco.viz.tables import render
 from test_bench import _cells, bench_args, episodes_of, fake_env, fake_runner, runs_of
@@ -121,7 +122,7 @@ def test_a_fault_during_the_upgrade_leaves_a_version_1_store_as_it_was(tmp_path,
         try:
             ResultsStore(path).close()
         except StoreWriteError as err:
-            assert "the upgrade to schema version 2 was not stored: injected fault" in str(err)
+            assert f"the upgrade to schema version {SCHEMA_VERSION} was not stored: injected fault" in str(err)
             assert _dump(path) == before, f"a fault at statement {k} of the upgrade changed the store"
         else:  # more statements than the upgrade has: it went through
             assert _dump(path)[0] == SCHEMA_VERSION and k > 10
@@ -154,8 +155,8 @@ def _version_1(path: Path) -> Path:
     rows = _dump(_filled(path.with_suffix(".v2.db")))
     with sqlite3.connect(path) as conn:
         conn.executescript(VERSION_1 + f"PRAGMA application_id = {0x4D42524C}; PRAGMA user_version = 1;")
-        conn.executemany(f"INSERT INTO runs VALUES ({', '.join('?' * 22)})", [r[:-1] for r in rows[1]])
-        conn.executemany(f"INSERT INTO episodes VALUES ({', '.join('?' * 7)})", [r[:-1] for r in rows[2]])
+        conn.executemany(f"INSERT INTO runs VALUES ({', '.join('?' * 22)})", [r[:22] for r in rows[1]])
+        conn.executemany(f"INSERT INTO episodes VALUES ({', '.join('?' * 7)})", [r[:7] for r in rows[2]])
         conn.execute("UPDATE sqlite_sequence SET seq = 3 WHERE name = 'runs'")
     return path
 
@@ -180,6 +181,39 @@ def test_a_version_1_store_is_read_as_it_is_and_upgraded_when_written(tmp_path):
     with sqlite3.connect(path) as conn:
         assert conn.execute("PRAGMA foreign_key_check").fetchall() == []
         assert conn.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
+
+
+def _version_2(path: Path) -> Path:
+    """The store `_filled` writes, as version 2 wrote it: no platform column, checksums over the other columns."""
+    _filled(path)
+    with sqlite3.connect(path) as conn:
+        conn.execute("ALTER TABLE runs DROP COLUMN platform_json")
+        rows = conn.execute(f"SELECT id, {', '.join(columns('runs', 2))} FROM runs").fetchall()
+        conn.executemany("UPDATE runs SET checksum = ? WHERE id = ?", [(row_checksum(r[1:]), r[0]) for r in rows])
+        conn.execute("PRAGMA user_version = 2")
+    return path
+
+
+def test_a_version_2_store_is_read_as_it_is_and_upgraded_when_written(tmp_path):
+    """Its checksums are checked over its own columns; written to, it gains the platform column (empty for its
+    runs) and checksums over every column, its rows otherwise as they were."""
+    path = _version_2(tmp_path / "v2.db")
+    with ResultsStore(path, readonly=True) as store:
+        old = store.runs()
+        table = render(summarize(store), "markdown")
+    assert _dump(path)[0] == 2 and [run.platform for run in old] == [None, None]
+    damaged = shutil.copy(path, tmp_path / "damaged.db")
+    with sqlite3.connect(damaged) as conn:  # a damaged value is still found
+        conn.execute("UPDATE runs SET git_rev = 'forged' WHERE id = 2")
+    with pytest.raises(StoreError, match="run 2 does not match its checksum"), ResultsStore(damaged, readonly=True) as store:
+        store.runs()
+    with ResultsStore(path) as store:
+        assert store.runs() == old and render(summarize(store), "markdown") == table
+        new = store.start_run(cell=CELL, config={}, seeds=[0], platform={"cpu": "x"})
+        assert store.runs()[-1].platform == {"cpu": "x"}
+    version, runs, episodes, _ = _dump(path)
+    assert version == SCHEMA_VERSION == 3 and new == 4
+    assert all(row[-1] == row_checksum(row[:-1]) for row in runs + episodes)
 
 
 # -- a full disk ---------------------------------------------------------------------------------------------------
@@ -243,11 +277,18 @@ def test_two_benches_on_one_store_split_the_cells_and_run_each_once(tmp_path):
     argv = [sys.executable, "-m", "mbrl_mujoco", *bench_args(db, "--workers", "1", "--threads", "1",
                                                              "--cell-runner", "test_bench:fake_runner",
                                                              models="det_nn,oracle,gp", episodes=4)]
-    env = fake_env(FAKE_SLEEP="0.4")
-    first = subprocess.Popen(argv, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # The first holds its first cell until the second has claimed one, so both do some on any machine.
+    go = tmp_path / "go"
+    first = subprocess.Popen(argv, env=fake_env(FAKE_HOLD=str(go)), cwd=tmp_path, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
     while not db.exists() and first.poll() is None:
         time.sleep(0.05)
-    second = subprocess.Popen(argv, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    second = subprocess.Popen(argv, env=fake_env(FAKE_SLEEP="0.1"), cwd=tmp_path, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 120
+    while second.poll() is None and time.time() < deadline and second.pid not in {r[2] for r in _runs(db)}:
+        time.sleep(0.05)
+    go.touch()
     logs = [p.communicate(timeout=300)[0] for p in (first, second)]
     assert [p.returncode for p in (first, second)] == [0, 0], logs
     with sqlite3.connect(db) as conn:
@@ -272,10 +313,12 @@ def test_a_stopped_bench_marks_its_cell_interrupted_closes_the_store_and_a_rerun
     db = tmp_path / "r.db"
     argv = [sys.executable, "-m", "mbrl_mujoco", *bench_args(db, "--workers", "1", "--threads", "1",
                                                              "--cell-runner", "test_bench:fake_runner", episodes=6)]
-    bench = subprocess.Popen(argv, env=fake_env(FAKE_SLEEP="0.5"), cwd=tmp_path, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # The cell holds before its second episode, so the signal finds it running however slow or fast the machine.
+    bench = subprocess.Popen(argv, env=fake_env(FAKE_HOLD=str(tmp_path / "never")), cwd=tmp_path,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline and not (db.exists() and _stored(db) >= 2):
+        assert bench.poll() is None, bench.communicate()
         time.sleep(0.05)
     if whole_group:
         os.killpg(bench.pid, sig)
@@ -293,6 +336,15 @@ def test_a_stopped_bench_marks_its_cell_interrupted_closes_the_store_and_a_rerun
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert [row[3] for row in runs_of(db)] == ["done"] * 4
     assert len(episodes_of(db)) == 4 * 2 * 6
+
+
+def _runs(db: Path) -> list[tuple]:
+    """(env, model, pid, status) of every run; none while the store is being created."""
+    try:
+        with sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True) as conn:
+            return conn.execute("SELECT env, model, pid, status FROM runs").fetchall()
+    except sqlite3.OperationalError:
+        return []
 
 
 def _stored(db: Path) -> int:

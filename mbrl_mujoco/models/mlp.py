@@ -294,7 +294,8 @@ class _StackedMLP(NeuralModel):
         (`_planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the sequences with its bias (and
         any standardisation) inside, written into buffers made once per call. Equal to the row-major `predict`
         path up to summation order; inputs are checked once, not at every step. The sequences go through in
-        blocks whose activations fit `ROLLOUT_BLOCK_BYTES` (the same numbers as in one block)."""
+        blocks whose activations fit `ROLLOUT_BLOCK_BYTES`: the same numbers as in one block up to the kernel BLAS
+        picks for a block's width, fixed for a given configuration and machine."""
         self.check_rollout(obs, actions)
         with torch.no_grad():
             layers = self._planning_layers()

@@ -1,0 +1,35 @@
+"""What a run records of the machine it computed on, and when two records count as the same platform."""
+
+import json
+import os
+import subprocess
+import sys
+
+from mbrl_mujoco.machine import describe, platform_info, same_platform
+
+
+def test_the_platform_names_the_cpu_its_vector_extensions_the_blas_and_the_threads():
+    info = platform_info()
+    assert info["cpu"] and info["machine"] and info["python"]
+    assert set(info["cpu_flags"]) <= {"sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512bw", "avx512vl",
+                                      "avx512_vnni", "avx512_bf16", "avx512_fp16", "amx_tile", "amx_bf16"}
+    assert info["torch"]["blas"] and info["torch"]["threads"] >= 1
+    line = describe(info)
+    assert info["cpu"] in line and f"{info['torch']['threads']} threads" in line
+    assert describe(None) == "not recorded"
+
+
+def test_kernel_choices_and_threads_are_recorded_as_this_process_computes():
+    """A variable that picks MKL's or ATen's kernels is recorded, and the threads are the ones set, not the
+    machine's cores; both make another platform."""
+    code = ("import json, sys; from mbrl_mujoco.grid import set_threads; from mbrl_mujoco.machine import platform_info;"
+            "set_threads(1); json.dump(platform_info(), sys.stdout)")
+    env = {**os.environ, "MKL_CBWR": "COMPATIBLE"}
+    other = json.loads(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                      check=True).stdout)
+    assert other["environment"]["MKL_CBWR"] == "COMPATIBLE" and other["torch"]["threads"] == 1
+    here = platform_info()
+    assert not same_platform(here, other)
+    assert same_platform(here, {**here, "os": "another kernel release"})
+    assert not same_platform(here, {**here, "cpu_flags": here["cpu_flags"][:-1]})
+    assert not same_platform(here, None) and not same_platform(None, None)
