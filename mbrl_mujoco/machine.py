@@ -88,13 +88,28 @@ def platform_info() -> dict[str, Any]:
     }
 
 
+def platform_differences(a: dict[str, Any] | None, b: dict[str, Any] | None) -> list[str]:
+    """What differs between two recorded platforms in an entry that can change a result, one 'entry: a → b' each
+    (nested entries as 'torch.threads'); ['platform not recorded'] when either is missing (a run stored before
+    platforms were recorded)."""
+    if not a or not b:
+        return ["platform not recorded"]
+    differences = []
+    for key in sorted(set(a) | set(b)):
+        x, y = a.get(key), b.get(key)
+        if key in IGNORED_FOR_SAMENESS or x == y:
+            continue
+        if isinstance(x, dict) and isinstance(y, dict):
+            differences += [f"{key}.{k}: {x.get(k)} → {y.get(k)}" for k in sorted(set(x) | set(y)) if x.get(k) != y.get(k)]
+        else:
+            differences.append(f"{key}: {x} → {y}")
+    return differences
+
+
 def same_platform(a: dict[str, Any] | None, b: dict[str, Any] | None) -> bool:
     """Whether two recorded platforms compute the same numbers as far as is known: equal in every entry that can
-    change a result. An unrecorded platform (None, a run stored before they were recorded) is never the same."""
-    if not a or not b:
-        return False
-    strip = lambda p: {key: value for key, value in p.items() if key not in IGNORED_FOR_SAMENESS}  # noqa: E731
-    return strip(a) == strip(b)
+    change a result. An unrecorded platform (None) is never the same."""
+    return not platform_differences(a, b)
 
 
 def describe(info: dict[str, Any] | None) -> str:
