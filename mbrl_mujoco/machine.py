@@ -112,10 +112,14 @@ def same_platform(a: dict[str, Any] | None, b: dict[str, Any] | None) -> bool:
     return not platform_differences(a, b)
 
 
+NOT_RECORDED = "not recorded"
+"""`describe` of a run stored before platforms were recorded."""
+
+
 def describe(info: dict[str, Any] | None) -> str:
-    """One line: 'CPU [flags]; torch BLAS, kernels, N threads'; 'not recorded' for None."""
+    """One line: 'CPU [flags]; torch BLAS, kernels, N threads'; NOT_RECORDED for None."""
     if not info:
-        return "not recorded"
+        return NOT_RECORDED
     torch_ = info.get("torch", {})
     extensions = ", ".join(info.get("cpu_flags", [])) or "no vector extensions recorded"
     env = "".join(f", {k}={v}" for k, v in info.get("environment", {}).items())

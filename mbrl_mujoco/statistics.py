@@ -11,6 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from mbrl_mujoco.config import canonical_json, config_from_dict
+from mbrl_mujoco.machine import describe
 from mbrl_mujoco.models import MODEL_NAMES
 from mbrl_mujoco.profiles import held_variants, variant_label
 from mbrl_mujoco.results import ResultsStore, RunEpisodes, RunRecord, StoreError
@@ -63,6 +64,9 @@ class CellSummary:
     episodes_to_threshold: int | None = None
     random_return: float = math.nan
     oracle_return: float = math.nan
+    platforms: tuple[str, ...] = ()
+    """Where its runs computed (`machine.describe`, one entry per distinct platform; 'not recorded' for runs
+    stored before platforms were)."""
 
     @property
     def n_seeds(self) -> int:
@@ -196,7 +200,7 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
             mean=mean, se=se, se_seed=se_seed,
             ci_low=low, ci_high=high, robustness=robust, curve_mean=returns.mean(axis=0),
             curve_std=returns.std(axis=0, ddof=1) if returns.shape[0] > 1 else np.zeros(returns.shape[1]), wall=wall, wall_per_episode=wall / returns.shape[1], timing=timing,
-            diagnostics=diagnostics,
+            diagnostics=diagnostics, platforms=tuple(dict.fromkeys(describe(run.platform) for run in runs)),
         ))
     return _with_sample_efficiency(cells, [canonical_json(by_variant[key][-1].config.get("task_options", {}))
                                            for key in keys])

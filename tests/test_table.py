@@ -301,3 +301,32 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
         assert line in ranks
     assert cli_main(["table", "--results", str(full), "--format", "json", "--against-paper"]) == 2
     assert "the comparison with the paper is a markdown or latex table, not json" in capsys.readouterr().err
+
+
+def test_the_platform_of_each_cell_is_shown_and_carried(tmp_path):
+    """Cells of two platforms get P1 and P2, named in the note; json carries each cell's platforms; a store whose
+    runs recorded none has no platform table."""
+    from mbrl_mujoco.machine import describe, platform_info
+
+    here = platform_info()
+    other = {**here, "cpu": "AuthenticAMD AMD EPYC 9R14 (family 25, model 17)"}
+    path = tmp_path / "two.db"
+    with ResultsStore(path) as store:
+        for model, platform in (("det_nn", here), ("oracle", other)):
+            cell = {"env": "pendulum", "model": model, "backend": "mujoco", "profile": "quick"}
+            run = store.start_run(cell=cell, config={**cell, "seeds": SEEDS}, seeds=SEEDS, platform=platform)
+            store.add_episode(run, SEEDS, EpisodeEvent(0, np.array([-1.0, -2.0, -3.0])), wall_s=1.0)
+            store.finish_run(run)
+    markdown = table(path, "markdown")
+    section = markdown[markdown.index("### Platform"):]
+    assert f"P1 = {describe(here)}; P2 = {describe(other)}" in section
+    assert re.search(r"\| Deterministic NN +\| P1 +\|", section) and re.search(r"\| Oracle \(simulator\) +\| P2 +\|", section)
+    records = {r["model"]: r for r in json.loads(table(path, "json"))["cells"]}
+    assert records["oracle"]["platforms"] == [describe(other)]
+    store_path_without = tmp_path / "none.db"
+    with ResultsStore(store_path_without) as store:
+        cell = {"env": "pendulum", "model": "det_nn", "backend": "mujoco", "profile": "quick"}
+        run = store.start_run(cell=cell, config={**cell, "seeds": SEEDS}, seeds=SEEDS)
+        store.add_episode(run, SEEDS, EpisodeEvent(0, np.array([-1.0, -2.0, -3.0])), wall_s=1.0)
+        store.finish_run(run)
+    assert "Platform" not in table(store_path_without, "markdown")

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+from mbrl_mujoco.machine import NOT_RECORDED
 from mbrl_mujoco.profiles import VARIANTS
 from mbrl_mujoco.models import LEARNT_MODELS, model_label as class_label
 from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION, CellSummary
@@ -189,6 +190,8 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
         table("Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
               lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True) for k in TIME_PARTS)),
     ]
+    if any(p != NOT_RECORDED for c in cells for p in c.platforms):
+        tables.append(platform_table(cells, table))
     present = {name for c in cells for name in c.diagnostics}
     for name, (title, note) in DIAGNOSTIC_TABLES.items():
         if name in present:
@@ -196,6 +199,15 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
                                 "on it, mean over episodes 1 onward and seeds; — where the model reports no variance",
                                 lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
     return tables + aggregate_tables(cells)
+
+
+def platform_table(cells: Sequence[CellSummary], table: Callable[..., Table]) -> Table:
+    """Where each cell computed, as P1, P2, … with the platforms (`machine.describe`) named in the note."""
+    names = {p: f"P{i}" for i, p in enumerate(dict.fromkeys(p for c in cells for p in c.platforms if p != NOT_RECORDED), 1)}
+    legend = "; ".join(f"{name} = {p}" for p, name in names.items())
+    return table("Platform", f"where the cell's runs computed (CPU [vector extensions]; torch's BLAS, kernels and "
+                 f"threads): {legend}; — for runs stored before platforms were recorded",
+                 lambda c: ", ".join(names.get(p, "—") for p in c.platforms))
 
 
 AGGREGATE_NOTE = (
@@ -484,7 +496,7 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
                 "episodes_to_threshold": c.episodes_to_threshold, "threshold_fraction": SAMPLE_EFFICIENCY_FRACTION,
                 "random_return": c.random_return, "oracle_return": c.oracle_return,
                 "wall_s": c.wall, "wall_rel_det_nn": c.wall / reference if reference else None,
-                "wall_per_episode_s": c.wall_per_episode,
+                "wall_per_episode_s": c.wall_per_episode, "platforms": list(c.platforms),
                 **{f"time_{k}_s": c.timing.get(k) for k in TIME_PARTS},
                 **{f"diag_{k}": v for k, v in c.diagnostics.items()},
             }
