@@ -144,7 +144,7 @@ def _imported_modules(path) -> set[str]:
 
 @pytest.mark.parametrize("module, allowed", [
     ("config", set()),  # a leaf: the registries' configuration, importing none of them
-    ("results", {"mbrl_mujoco.config", "mbrl_mujoco.events"}),  # the store keeps names, not classes
+    ("results", {"mbrl_mujoco.config", "mbrl_mujoco.events", "mbrl_mujoco.machine"}),  # names, not classes
 ])
 def test_leaf_modules_import_no_registry(module, allowed):
     imported = _imported_modules(resources.files("mbrl_mujoco") / f"{module}.py")

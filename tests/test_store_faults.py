@@ -314,8 +314,11 @@ def test_a_stopped_bench_marks_its_cell_interrupted_closes_the_store_and_a_rerun
     argv = [sys.executable, "-m", "mbrl_mujoco", *bench_args(db, "--workers", "1", "--threads", "1",
                                                              "--cell-runner", "test_bench:fake_runner", episodes=6)]
     # The cell holds before its second episode, so the signal finds it running however slow or fast the machine.
+    # SIGINT as a terminal delivers it: a suite run in the background (a script's `&`, nohup) ignores SIGINT, and so
+    # would the bench it starts, as a background job should.
     bench = subprocess.Popen(argv, env=fake_env(FAKE_HOLD=str(tmp_path / "never")), cwd=tmp_path,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline and not (db.exists() and _stored(db) >= 2):
         assert bench.poll() is None, bench.communicate()
