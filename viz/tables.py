@@ -198,7 +198,7 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
             tables.append(table(f"Model diagnostics: {title}", f"{note}; measured on each episode before training "
                                 "on it, mean over episodes 1 onward and seeds; — where the model reports no variance",
                                 lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
-    return tables + aggregate_tables(cells)
+    return tables + trust_tables(cells) + aggregate_tables(cells)
 
 
 def platform_table(cells: Sequence[CellSummary], table: Callable[..., Table]) -> Table:
@@ -208,6 +208,59 @@ def platform_table(cells: Sequence[CellSummary], table: Callable[..., Table]) ->
     return table("Platform", f"where the cell's runs computed (CPU [vector extensions]; torch's BLAS, kernels and "
                  f"threads): {legend}; — for runs stored before platforms were recorded",
                  lambda c: ", ".join(names.get(p, "—") for p in c.platforms))
+
+
+TRUST_NOTE = (
+    "rank correlation of the diagnostic's score (higher should be better: {score}) with the return, over points "
+    "= (cell, seed): a seed's mean return over all episodes against its median diagnostic over episodes 1 onward; "
+    "Spearman's ρ and Kendall's τ-b, [95 % percentile interval] from {resamples} bootstrap resamples of the points; "
+    "per task over every cell of the task ('{all_models}') or a model's own variants; '{all_tasks}': the mean of "
+    "the per-task coefficients, resampled within each task; (points); — under {min_points} points"
+)
+SCORE_TEXT = {"one_step_mse": "minus the one-step error", "open_loop_mse": "minus the open-loop error",
+              "nll": "minus the NLL", "coverage_95": "minus |95 % coverage − 0.95|"}
+
+
+def trust_tables(cells: Sequence[CellSummary]) -> list[Table]:
+    """'Diagnostics against return' per diagnostic (`trust.diagnostics_against_return`): rows all models, then
+    each model; columns the tasks and all tasks."""
+    from mbrl_mujoco.trust import ALL_MODELS, ALL_TASKS, MIN_POINTS, RESAMPLES, diagnostics_against_return
+
+    profile, backend = cells[0].profile, cells[0].backend
+    tables = []
+    for diagnostic, correlations in diagnostics_against_return(cells, reference=REFERENCE_MODELS).items():
+        models = list(dict.fromkeys(model for model, _ in correlations))
+        envs = [e for e in dict.fromkeys(c.env for c in cells) if any(e == env for _, env in correlations)]
+        tables.append(Table(
+            title=f"Diagnostics against return: {DIAGNOSTIC_TABLES[diagnostic][0]} (profile {profile}, backend {backend})",
+            note=TRUST_NOTE.format(score=SCORE_TEXT[diagnostic], resamples=RESAMPLES, all_models=ALL_MODELS,
+                                   all_tasks=ALL_TASKS, min_points=MIN_POINTS),
+            rows=[(model, "") for model in models], envs=[*envs, ALL_TASKS],
+            cells={((model, ""), env): (_correlation(c), False) for (model, env), c in correlations.items()}))
+    return tables
+
+
+def _correlation(c) -> str:
+    if math.isnan(c.spearman):
+        return f"— ({c.n})"
+    return (f"ρ {c.spearman:.2f} [{c.spearman_low:.2f}, {c.spearman_high:.2f}], "
+            f"τ {c.kendall:.2f} [{c.kendall_low:.2f}, {c.kendall_high:.2f}] ({c.n})")
+
+
+def trust_records(cells: Sequence[CellSummary]) -> list[dict]:
+    """The coefficients of `trust_tables`, one record per (profile, backend, diagnostic, model, task)."""
+    from dataclasses import asdict
+
+    from mbrl_mujoco.trust import diagnostics_against_return
+
+    out = []
+    for (profile, backend), group in group_cells(cells).items():
+        for diagnostic, correlations in diagnostics_against_return(group, reference=REFERENCE_MODELS).items():
+            for (model, task), c in correlations.items():
+                record = {"profile": profile, "backend": backend, "diagnostic": diagnostic, "model": model,
+                          "task": task, **asdict(c)}
+                out.append({k: _finite_or_none(v) for k, v in record.items()})
+    return out
 
 
 AGGREGATE_NOTE = (
@@ -530,7 +583,7 @@ def _csv_value(value):
 
 
 def render_json(cells: Sequence[CellSummary]) -> str:
-    """The statistic, `cells` (`records`), and `aggregate` (`aggregate_records`, one entry per group of at least two
-    tasks)."""
-    return json.dumps({"statistic": STATISTIC, "cells": records(cells), "aggregate": aggregate_records(cells)},
-                      indent=2) + "\n"
+    """The statistic, `cells` (`records`), `aggregate` (`aggregate_records`, one entry per group of at least two
+    tasks) and `diagnostics_against_return` (`trust_records`)."""
+    return json.dumps({"statistic": STATISTIC, "cells": records(cells), "aggregate": aggregate_records(cells),
+                       "diagnostics_against_return": trust_records(cells)}, indent=2) + "\n"

@@ -1,0 +1,92 @@
+"""Diagnostics against return: the rank correlations against scipy's, and against what a store with known
+diagnostics must give, in the table's markdown and JSON."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import kendalltau, spearmanr
+
+from mbrl_mujoco.cli import main as cli_main
+from mbrl_mujoco.events import EpisodeEvent
+from mbrl_mujoco.results import ResultsStore
+from mbrl_mujoco.statistics import summarize
+from mbrl_mujoco.trust import ALL_MODELS, ALL_TASKS, diagnostics_against_return, kendall, spearman
+
+SEEDS = [0, 1, 2, 3]
+
+
+def test_the_coefficients_are_scipys_with_ties_and_row_by_row():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(6, 25)).round(1)  # rounded: ties
+    y = x + rng.normal(size=(6, 25))
+    for row in range(6):
+        assert spearman(x, y)[row] == pytest.approx(spearmanr(x[row], y[row]).statistic, abs=1e-12)
+        assert kendall(x, y)[row] == pytest.approx(kendalltau(x[row], y[row]).statistic, abs=1e-12)
+    assert np.isnan(spearman(np.ones(5), np.arange(5.0))) and np.isnan(kendall(np.ones(5), np.arange(5.0))[0])
+
+
+def _store(path, one_step: dict) -> None:
+    """Cells on two tasks whose seed s of model m returns -(10·rank + s) and has one-step error `one_step[(env,
+    model)](s)`; the oracle reports the error too but must be left out."""
+    with ResultsStore(path) as store:
+        for (env, model), error in one_step.items():
+            cell = {"env": env, "model": model, "backend": "mujoco", "profile": "quick"}
+            run = store.start_run(cell=cell, config={**cell, "seeds": SEEDS}, seeds=SEEDS)
+            rank = ["gp", "det_ensemble", "det_nn", "oracle"].index(model)
+            for e in range(3):
+                returns = np.array([-(10.0 * rank + s) for s in SEEDS])
+                diagnostics = {"one_step_mse": np.array([np.nan if e == 0 else error(s) for s in SEEDS])}
+                store.add_episode(run, SEEDS, EpisodeEvent(e, returns, diagnostics), wall_s=1.0)
+            store.finish_run(run)
+
+
+def test_an_error_that_ranks_as_the_return_does_correlates_fully(tmp_path):
+    """On the pendulum the error grows as the return falls (ρ = τ = 1 over all models); on the reacher it is
+    reversed (−1); 'all tasks' is their mean (0); within a model, its seeds alone; the oracle is never a point."""
+    rank = {"gp": 0, "det_ensemble": 1, "det_nn": 2}
+    one_step = {("pendulum", m): (lambda s, r=r: 0.1 * (10 * r + s) + 0.01) for m, r in rank.items()}
+    one_step |= {("reacher", m): (lambda s, r=r: 10.0 - (10 * r + s)) for m, r in rank.items()}
+    one_step |= {("pendulum", "oracle"): lambda s: 99.0, ("reacher", "oracle"): lambda s: 99.0}
+    path = tmp_path / "known.db"
+    _store(path, one_step)
+    with ResultsStore(path, readonly=True) as store:
+        cells = summarize(store)
+    table = diagnostics_against_return(cells)["one_step_mse"]
+    assert (table[(ALL_MODELS, "pendulum")].spearman, table[(ALL_MODELS, "pendulum")].kendall) == (1.0, 1.0)
+    assert table[(ALL_MODELS, "pendulum")].n == 12  # three models × four seeds, no oracle
+    assert table[(ALL_MODELS, "reacher")].spearman == pytest.approx(-1.0)
+    across = table[(ALL_MODELS, ALL_TASKS)]
+    assert (across.spearman, across.tasks, across.n) == (pytest.approx(0.0), 2, 24)
+    assert (across.spearman_low, across.spearman_high) == (pytest.approx(0.0), pytest.approx(0.0))  # +1 and −1 in each
+    assert table[("gp", "pendulum")].spearman == 1.0 and table[("gp", "pendulum")].n == 4
+    assert table[("gp", "pendulum")].spearman_low <= 1.0 == table[("gp", "pendulum")].spearman_high
+    assert not any(model == "oracle" for model, _ in table)
+    assert "nll" not in diagnostics_against_return(cells)  # recorded by none
+
+    markdown = io.StringIO()
+    with contextlib.redirect_stdout(markdown):
+        assert cli_main(["table", "--results", str(path)]) == 0
+    text = markdown.getvalue()
+    section = text[text.index("### Diagnostics against return: one-step prediction error"):]
+    assert "| all models | ρ 1.00 [1.00, 1.00], τ 1.00 [1.00, 1.00] (12) | ρ -1.00" in section
+    records = io.StringIO()
+    with contextlib.redirect_stdout(records):
+        assert cli_main(["table", "--results", str(path), "--format", "json"]) == 0
+    rows = json.loads(records.getvalue())["diagnostics_against_return"]
+    row = next(r for r in rows if (r["model"], r["task"]) == (ALL_MODELS, ALL_TASKS))
+    assert (row["diagnostic"], row["n"], row["tasks"]) == ("one_step_mse", 24, 2)
+
+
+def test_too_few_points_give_no_coefficient(tmp_path):
+    path = tmp_path / "few.db"
+    _store(path, {("pendulum", "det_nn"): lambda s: np.nan if s else 0.5, ("pendulum", "gp"): lambda s: 0.1 * s})
+    with ResultsStore(path, readonly=True) as store:
+        table = diagnostics_against_return(summarize(store))["one_step_mse"]
+    assert table[("det_nn", "pendulum")].n == 1 and np.isnan(table[("det_nn", "pendulum")].spearman)
+    assert table[(ALL_MODELS, "pendulum")].n == 5 and not np.isnan(table[(ALL_MODELS, "pendulum")].spearman)
+    assert (ALL_MODELS, ALL_TASKS) not in table  # one task: no mean over tasks
