@@ -73,10 +73,24 @@ def readme_blocks(readme: str) -> str:
     readme = replace_block(readme, "paper aggregate", [
         *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), "",  # faithful rows
     ])
+    readme = replace_block(readme, "paper diagnostics", diagnostics_rows(paper_table))
     return replace_block(readme, "planners paper", [
         "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:", "",
         *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), "",
     ])
+
+
+def diagnostics_rows(table_md: str) -> list[str]:
+    """One table of the 'all models' row of each 'Diagnostics against return' table, the row named by its
+    diagnostic."""
+    lines = []
+    for part in table_md.split("\n### ")[1:]:
+        title = part.splitlines()[0]
+        if title.startswith("Diagnostics against return: "):
+            header, rule, everyone, *_ = table_rows("### " + part)
+            lines = lines or [header.replace("| Model |", "| Diagnostic (its score) |", 1), rule]
+            lines.append(everyone.replace("| all models |", f"| {title.split(': ')[1].split(' (profile')[0]} |", 1))
+    return [*lines, ""]
 
 
 def main() -> None:
