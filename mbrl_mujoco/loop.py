@@ -90,9 +90,10 @@ def prediction_diagnostics(
       (the predictive mean fed back, as the planner does), over all starts; NaN if the episode is shorter;
     - `nll`: Gaussian negative log-likelihood per observation dimension of the true next state under the predicted
       mean and total variance (epistemic + aleatoric), averaged over transitions and dimensions;
-    - `coverage_95`: fraction of true next-state coordinates inside the predicted 95 % interval.
+    - `coverage_95`: fraction of true next-state coordinates inside the predicted central 95 % interval, and
+      `coverage_50`, `_80`, `_90`, `_99` the same for the other levels of COVERAGE_LEVELS (a calibration curve).
 
-    `nll` and `coverage_95` are NaN for a model without variances. A model that predicts only from the physics
+    `nll` and the coverages are NaN for a model without variances. A model that predicts only from the physics
     state (the oracle) is measured through `imagine` from `physics (S × T × nstate)`, the state before each step.
     """
     s, t, _ = obs.shape
@@ -107,7 +108,8 @@ def prediction_diagnostics(
     if terms:
         var = sum(terms).clamp_min(torch.finfo(obs.dtype).tiny)
         out["nll"] = (0.5 * (torch.log(2 * torch.pi * var) + error**2 / var)).mean(dim=(1, 2))
-        out["coverage_95"] = (error.abs() <= Z_95 * var.sqrt()).to(obs.dtype).mean(dim=(1, 2))
+        for level, z in COVERAGE_LEVELS.items():
+            out[f"coverage_{level}"] = (error.abs() <= z * var.sqrt()).to(obs.dtype).mean(dim=(1, 2))
     if t >= horizon:
         starts = torch.arange(t - horizon + 1, device=obs.device)
         state = obs[:, starts]
@@ -117,10 +119,12 @@ def prediction_diagnostics(
     return _per_seed(out, s)
 
 
-Z_95 = 1.959964
-"""Half-width of the central 95 % interval of a standard normal."""
+COVERAGE_LEVELS = {50: 0.6744897501960817, 80: 1.2815515655446004, 90: 1.6448536269514722, 95: 1.959964,
+                   99: 2.5758293035489004}
+"""Percent → half-width of the central interval of a standard normal at that level (scipy.special.ndtri; 95 %
+as it was first recorded)."""
 
-DIAGNOSTICS = ("one_step_mse", "open_loop_mse", "nll", "coverage_95")
+DIAGNOSTICS = ("one_step_mse", "open_loop_mse", "nll", *(f"coverage_{level}" for level in COVERAGE_LEVELS))
 
 
 def _per_seed(values: dict[str, torch.Tensor], n_seeds: int) -> dict[str, np.ndarray]:

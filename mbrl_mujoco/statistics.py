@@ -64,9 +64,9 @@ class CellSummary:
     episodes_to_threshold: int | None = None
     random_return: float = math.nan
     oracle_return: float = math.nan
-    seed_diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
-    """name → `(S,)`: each seed's median of the diagnostic over the episodes where it is defined (1 onward: episode
-    0 is measured before any model), NaN where it never is."""
+    episode_diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    """name → `(S × E)`: every stored diagnostic per seed and episode (NaN where not defined: episode 0 is
+    measured before any model)."""
     platforms: tuple[str, ...] = ()
     """Where its runs computed (`machine.describe`, one entry per distinct platform; 'not recorded' for runs
     stored before platforms were)."""
@@ -83,6 +83,13 @@ class CellSummary:
     def row(self) -> tuple[str, str]:
         """(model, variant): the cell's row in a table."""
         return (self.model, self.variant)
+
+    @property
+    def seed_diagnostics(self) -> dict[str, np.ndarray]:
+        """name → `(S,)`: each seed's median of the diagnostic over the episodes where it is defined, NaN where it
+        never is."""
+        return {name: np.array([np.median(row[np.isfinite(row)]) if np.isfinite(row).any() else math.nan
+                                for row in values]) for name, values in self.episode_diagnostics.items()}
 
     @property
     def pooled(self) -> bool:
@@ -203,8 +210,7 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
             mean=mean, se=se, se_seed=se_seed,
             ci_low=low, ci_high=high, robustness=robust, curve_mean=returns.mean(axis=0),
             curve_std=returns.std(axis=0, ddof=1) if returns.shape[0] > 1 else np.zeros(returns.shape[1]), wall=wall, wall_per_episode=wall / returns.shape[1], timing=timing,
-            diagnostics=diagnostics, seed_diagnostics={name: _nanmedian_rows(values) for name, values
-                                                       in sorted(eps.diagnostics.items())}, platforms=tuple(dict.fromkeys(describe(run.platform) for run in runs)),
+            diagnostics=diagnostics, episode_diagnostics=dict(sorted(eps.diagnostics.items())), platforms=tuple(dict.fromkeys(describe(run.platform) for run in runs)),
         ))
     return _with_sample_efficiency(cells, [canonical_json(by_variant[key][-1].config.get("task_options", {}))
                                            for key in keys])
@@ -242,11 +248,6 @@ def _with_sample_efficiency(cells: list[CellSummary], task_options: list[str]) -
 def _nanmean(values: np.ndarray) -> float:
     finite = values[np.isfinite(values)]
     return float(finite.mean()) if finite.size else math.nan
-
-
-def _nanmedian_rows(values: np.ndarray) -> np.ndarray:
-    """The median of each row's finite entries `(S × E) → (S,)`, NaN for a row with none."""
-    return np.array([np.median(row[np.isfinite(row)]) if np.isfinite(row).any() else math.nan for row in values])
 
 
 def _cell_order(key: tuple[str, str, str, str]) -> tuple:

@@ -122,6 +122,9 @@ def test_prediction_diagnostics_against_hand_computation():
     np.testing.assert_allclose(biased["coverage_95"], 1.0)  # |error| 0.1 < 1.96 · 0.2
     narrow = prediction_diagnostics(Shift(s, d, bias=0.1, var=0.0004), obs, actions, next_obs, h)
     np.testing.assert_allclose(narrow["coverage_95"], 0.0)  # |error| 0.1 > 1.96 · 0.02
+    # σ = 0.06: the error 0.1 is 1.67 σ, inside the central 95 % and 99 % intervals, outside the 50, 80, 90 % ones
+    middle = prediction_diagnostics(Shift(s, d, bias=0.1, var=0.0036), obs, actions, next_obs, h)
+    assert [float(middle[f"coverage_{level}"][0]) for level in (50, 80, 90, 95, 99)] == [0, 0, 0, 1, 1]
     short = prediction_diagnostics(Shift(s, d), obs[:, :3], actions[:, :3], next_obs[:, :3], h)
     assert np.isnan(short["open_loop_mse"]).all()
 

@@ -90,3 +90,44 @@ def test_too_few_points_give_no_coefficient(tmp_path):
     assert table[("det_nn", "pendulum")].n == 1 and np.isnan(table[("det_nn", "pendulum")].spearman)
     assert table[(ALL_MODELS, "pendulum")].n == 5 and not np.isnan(table[(ALL_MODELS, "pendulum")].spearman)
     assert (ALL_MODELS, ALL_TASKS) not in table  # one task: no mean over tasks
+
+
+def test_the_figures_build_from_a_small_store_with_a_panel_per_diagnostic_and_task(tmp_path):
+    from mbrl_mujoco.viz.plots import write_figures
+    from mbrl_mujoco.viz.trust_figures import figure_calibration, figure_diagnostics_against_return
+
+    path = tmp_path / "known.db"
+    rank = {"gp": 0, "det_ensemble": 1, "det_nn": 2}
+    _store(path, {(env, m): (lambda s, r=r: 0.1 * (10 * r + s) + 0.01) for env in ("pendulum", "reacher")
+                  for m, r in rank.items()})
+    with ResultsStore(path, readonly=True) as store:
+        cells = summarize(store)
+    rows = [c.row for c in cells]
+    fig = figure_diagnostics_against_return(cells, rows)
+    assert len(fig.axes) == 2 and all(ax.get_xscale() == "log" for ax in fig.axes)  # one diagnostic × two tasks
+    assert fig.axes[0].get_title().startswith("ρ 1.00")
+    assert figure_calibration(cells, rows) is None  # no coverage recorded
+    written = {p.name for p in write_figures(cells, tmp_path)}
+    assert "diagnostics_vs_return.png" in written and "calibration.png" not in written
+
+
+def test_the_calibration_curve_is_the_mean_coverage_of_the_episodes_asked_for(tmp_path):
+    from mbrl_mujoco.viz.trust_figures import calibration_curve, coverage_levels, figure_calibration
+
+    path = tmp_path / "cov.db"
+    with ResultsStore(path) as store:
+        cell = {"env": "pendulum", "model": "gp", "backend": "mujoco", "profile": "quick"}
+        run = store.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
+        for e in range(7):
+            coverage = {f"coverage_{level}": np.full(2, np.nan if e == 0 else min(1.0, level / 100 + 0.01 * e))
+                        for level in (50, 95)}
+            store.add_episode(run, [0, 1], EpisodeEvent(e, np.array([-1.0, -2.0]), coverage), wall_s=1.0)
+        store.finish_run(run)
+    with ResultsStore(path, readonly=True) as store:
+        [cell] = summarize(store)
+    assert coverage_levels([cell]) == [50, 95]
+    np.testing.assert_allclose(calibration_curve(cell, [50, 95], slice(1, 3)), [0.515, 0.965])
+    np.testing.assert_allclose(calibration_curve(cell, [50, 95], slice(-2, None)), [0.555, 1.0])
+    fig = figure_calibration([cell], [cell.row])
+    [ax] = fig.axes
+    assert len(ax.lines) == 3  # the diagonal, the first and the last third

@@ -220,8 +220,9 @@ def figure_aggregate(agg, rows: Sequence[Row]):
 
 def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[str] = ("png",),
                   prefix: str = "") -> list[Path]:
-    """Per-task learning curves, the all-task grid, the compute bars and (two tasks or more) the aggregate over tasks
-    (`figure_aggregate`) of one (profile, backend) group."""
+    """Per-task learning curves, the all-task grid, the compute bars, (two tasks or more) the aggregate over tasks
+    (`figure_aggregate`), and where the cells recorded them the diagnostics against return and the calibration
+    (`trust_figures`) of one (profile, backend) group."""
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = list(dict.fromkeys(c.row for c in cells))
     written = []
@@ -236,6 +237,9 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[
     agg = aggregate_group(cells, reference=REFERENCE_MODELS)
     if agg is not None and agg.rows:  # a group of two tasks or more
         figures.append(("aggregate", figure_aggregate(agg, rows)))
+    from mbrl_mujoco.viz.trust_figures import trust_figures
+
+    figures += trust_figures(cells, rows)
     for name, fig in figures:
         for fmt in formats:
             path = out / f"{prefix}{name}.{fmt}"
