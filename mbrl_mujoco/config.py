@@ -14,7 +14,6 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
 
 PROFILES = ("paper", "quick")
 
@@ -417,6 +416,8 @@ def hash_config(config: dict[str, Any]) -> str:
 
 
 def _json_default(value: Any) -> Any:
+    import numpy as np  # here, not at the top: the command line imports this module while it parses
+
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

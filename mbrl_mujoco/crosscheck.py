@@ -16,12 +16,14 @@ Everything is drawn from explicit generators seeded by `seed`, so a cross-check 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
-import torch
+# numpy, torch and the simulators are imported in the functions: `mbrl-mujoco crosscheck --help` reads
+# CrosscheckConfig's defaults, and parsing the command line imports no numerical library.
+if TYPE_CHECKING:
+    import numpy as np
 
-from mbrl_mujoco.sim import make_sim
-from mbrl_mujoco.tasks import Task
+    from mbrl_mujoco.tasks import Task
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,8 @@ class CrosscheckConfig:
 
 def _generators(seed: int, stream: int, n: int) -> list[np.random.Generator]:
     """`n` independent generators for one purpose (`stream`); the same call gives the same generators."""
+    import numpy as np
+
     return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, stream]).spawn(n)]
 
 
@@ -54,12 +58,18 @@ def _random_actions(task: Task, rng: np.random.Generator, shape: tuple[int, ...]
 
 
 def _summary(values: np.ndarray) -> dict[str, float]:
+    import numpy as np
+
     return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95))}
 
 
 def disagreement(task: Task, config: CrosscheckConfig = CrosscheckConfig(), *, backend: str = "pybullet") -> dict:
     """One-step and `config.steps`-step observation disagreement of `backend` against MuJoCo, per named dimension:
     `{"one_step": {name: {"median", "p95"}}, "multi_step": {...}, "n_one_step": int, "n_multi_step": int}`."""
+    import numpy as np
+
+    from mbrl_mujoco.sim import make_sim  # mujoco: not at the top, which `crosscheck --help` imports
+
     n, steps, length = config.n_states, config.steps, config.n_stretches * config.steps
     with make_sim(task, n, "mujoco") as mujoco_sim, make_sim(task, 1, backend) as other:
         mujoco_sim.reset(_generators(config.seed, 0, n))
@@ -93,6 +103,11 @@ def random_returns(task: Task, backend: str, *, episodes: int, seed: int) -> np.
     """Returns `(episodes)` of uniformly random policies on `backend`: the sum over the task's horizon of the
     paper's reward r(obs_t, a_t), every episode from its own reset state. The same (episodes, seed) give every
     backend the same reset draws and the same actions."""
+    import numpy as np
+    import torch
+
+    from mbrl_mujoco.sim import make_sim
+
     with make_sim(task, episodes, backend) as sim:
         obs = sim.reset(_generators(seed, 2, episodes))
         actions = _random_actions(task, np.random.default_rng([seed, 3]), (task.horizon, episodes))
@@ -106,6 +121,8 @@ def random_returns(task: Task, backend: str, *, episodes: int, seed: int) -> np.
 
 def compare_engines(task: Task, config: CrosscheckConfig = CrosscheckConfig(), *, backend: str = "pybullet") -> dict:
     """The full cross-check of `task` (see the module docstring), as a JSON-ready dict."""
+    import numpy as np
+
     result = {"task": task.name, "reference": "mujoco", "backend": backend, "config": asdict(config), "steps": config.steps}
     result |= disagreement(task, config, backend=backend)
     result["returns"] = {}

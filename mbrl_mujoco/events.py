@@ -6,9 +6,10 @@ All arrays carry the seed axis S first and are numpy float64 on the host.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-import numpy as np
+if TYPE_CHECKING:  # annotations only: the command line imports this module while it parses
+    import numpy as np
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from mbrl_mujoco.config import (
 from mbrl_mujoco.models import MODEL_NAMES, MODELS, model_class
 from mbrl_mujoco.models.mlp import NeuralModel
 from mbrl_mujoco.planning import planner_class
-from mbrl_mujoco.sim import BACKENDS
+from mbrl_mujoco.names import BACKENDS, VARIANTS
 from mbrl_mujoco.tasks import DEFAULT_VARIANT, get_task, task_class, task_variants
 
 NN_MODELS = tuple(name for name, cls in MODELS.items() if issubclass(cls, NeuralModel))
@@ -168,12 +168,6 @@ def paper_task_options(env: str) -> dict[str, Any]:
     """The task options both profiles run: the environment the paper ran (the task's `paper` variant, where one is
     built) and AUTHORS_TASK_OPTIONS."""
     return {**({"variant": "paper"} if "paper" in task_variants(env) else {}), **AUTHORS_TASK_OPTIONS.get(env, {})}
-
-
-VARIANTS = ("ours",)
-"""Named bundles of settings, `--variant NAME`. `ours`: every one of the authors' choices above back to our
-earlier reading (the dataclass or task-constructor default), on the gymnasium variants of the tasks, which
-reproduces the results stored before the authors' choices and environments became the profiles' defaults."""
 
 
 def variant_settings(variant: str, env: str, model: str) -> dict[str, Any]:

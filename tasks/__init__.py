@@ -8,8 +8,20 @@ ports). A variant is a task option like any other (`task_options.variant`); `gym
 from __future__ import annotations
 
 from importlib import import_module
+from typing import TYPE_CHECKING
 
-from mbrl_mujoco.tasks.base import ObsLayout, Task
+if TYPE_CHECKING:
+    from mbrl_mujoco.tasks.base import ObsLayout, Task
+
+
+def __getattr__(name: str):
+    # The task protocol imports mujoco and torch; the command line reads TASK_NAMES while it parses, so the
+    # protocol is imported on first use rather than with the registry.
+    if name in ("ObsLayout", "Task"):
+        from mbrl_mujoco.tasks import base
+
+        return getattr(base, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 # name -> variant -> "module:Class"; modules are imported on first use so that one broken task cannot break the others.
 _REGISTRY = {
@@ -38,6 +50,7 @@ def task_names() -> tuple[str, ...]:
 def _plugin(name: str) -> type[Task]:
     """A task from outside the package: an entry point of ENTRY_POINTS or `module:Class`."""
     from mbrl_mujoco import plugins
+    from mbrl_mujoco.tasks.base import Task
 
     return plugins.load(name, built_in={}, group=ENTRY_POINTS, base=Task, what="task", listed=TASK_NAMES)
 

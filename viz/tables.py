@@ -12,11 +12,15 @@ import io
 import json
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
-from mbrl_mujoco.profiles import VARIANTS
-from mbrl_mujoco.models import LEARNT_MODELS, model_label as class_label
-from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION, CellSummary
+from mbrl_mujoco.names import VARIANTS
+
+if TYPE_CHECKING:
+    from mbrl_mujoco.statistics import CellSummary
+
+# The statistics and the model registry (torch) are imported inside the functions that need them: `table --help`
+# imports this module for FORMATS and SECTIONS.
 
 FORMATS = ("markdown", "latex", "csv", "json")
 
@@ -61,6 +65,8 @@ STATISTIC = (
 
 def model_label(name: str) -> str:
     """The model's label: this table's for a built-in, else the one its class carries (a plugin's `label`)."""
+    from mbrl_mujoco.models import model_label as class_label
+
     return MODEL_LABELS.get(name) or class_label(name)
 
 
@@ -153,6 +159,8 @@ def _reference_wall(walls: dict[tuple[str, str], float], cell: CellSummary) -> f
 
 def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     """Every table of one (profile, backend) group, in the order they are shown."""
+    from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION
+
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = ordered_rows(cells)
     by_key = {(c.row, c.env): c for c in cells}
@@ -312,6 +320,8 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
     the paper profile, 'as profiled' on another) and for each named bundle that ran (VARIANTS: 'ours'), then the
     paper's. Other variants (single-choice ablations) are rows of the other tables, not columns here. A rank needs all five
     models of the variant on the task with all its seeds; else it is —."""
+    from mbrl_mujoco.models import LEARNT_MODELS
+
     envs = [e for e in dict.fromkeys(c.env for c in cells) if e in PAPER_TABLE1]
     ran = {c.model for c in cells}
     models = [m for m in (*LEARNT_MODELS, *REFERENCE_MODELS) if m in PAPER_MODELS or m in ran]
@@ -469,6 +479,8 @@ def _latex_text(text: str) -> str:
 
 def records(cells: Sequence[CellSummary]) -> list[dict]:
     """One flat record per (profile, backend, task, model), every statistic in full precision (NaN as None)."""
+    from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION
+
     out = []
     for group in group_cells(cells).values():
         best = best_models(group)

@@ -11,8 +11,7 @@ from typing import Any, Callable, Sequence
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
 from mbrl_mujoco.config import DEVICES, PROFILES
-from mbrl_mujoco.profiles import VARIANTS
-from mbrl_mujoco.sim import BACKENDS
+from mbrl_mujoco.names import BACKENDS, VARIANTS
 
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
 

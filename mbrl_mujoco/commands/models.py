@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 
-from mbrl_mujoco.config import PROFILES, RunConfig, config_to_dict, override_keys
-from mbrl_mujoco.profiles import resolve_config
-from mbrl_mujoco.models import MODEL_NAMES, model_class
+from typing import TYPE_CHECKING
+
+from mbrl_mujoco.config import PROFILES, config_to_dict, override_keys
+from mbrl_mujoco.names import MODEL_NAMES
 from mbrl_mujoco.tasks import TASK_NAMES, get_task
+
+if TYPE_CHECKING:
+    from mbrl_mujoco.config import RunConfig
 
 HELP = "List the models with their settings for each profile (and the keys `run --set` accepts)."
 
@@ -23,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _summary(model: str) -> str:
     """The first paragraph of the model class's docstring, on one line."""
+    from mbrl_mujoco.models import model_class
+
     paragraph = (model_class(model).__doc__ or "").strip().split("\n\n")[0]
     return " ".join(line.strip() for line in paragraph.splitlines())
 
@@ -67,6 +73,8 @@ def keys() -> list[str]:
 
 
 def main(args: argparse.Namespace) -> int:
+    from mbrl_mujoco.profiles import resolve_config
+
     if args.keys:
         print("\n".join(keys()))
         return 0

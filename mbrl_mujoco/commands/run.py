@@ -6,16 +6,19 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
-from mbrl_mujoco.config import DEVICES, PROFILES, RunConfig, config_hash, config_to_dict, parse_set
-from mbrl_mujoco.profiles import VARIANTS, resolve_config
+from mbrl_mujoco.config import DEVICES, PROFILES, parse_set
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
-from mbrl_mujoco.models import ENTRY_POINTS, MODEL_NAMES
-from mbrl_mujoco.sim import BACKENDS
+from mbrl_mujoco.names import BACKENDS, MODEL_ENTRY_POINTS as ENTRY_POINTS, MODEL_NAMES, VARIANTS
 from mbrl_mujoco.tasks import TASK_NAMES
 from mbrl_mujoco.viz.record_options import add_record_arguments, record_observer
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from mbrl_mujoco.config import RunConfig
 
 HELP = "Run one cell (task × model × seeds) of the benchmark and store every episode."
 
@@ -51,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def resolve(args: argparse.Namespace) -> RunConfig:
     """The run's configuration from the parsed arguments; ValueError for anything invalid."""
+    from mbrl_mujoco.profiles import resolve_config
+
     seeds = args.seeds if args.seeds is not None else tuple(range(args.n_seeds))
     return resolve_config(
         args.env, args.model, profile=args.profile, seeds=seeds, episodes=args.episodes,
@@ -73,6 +78,8 @@ class ProgressBar(BaseObserver):
         self.bar = tqdm(total=self.config.episodes, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True)
 
     def on_episode(self, event: EpisodeEvent) -> None:
+        import numpy as np
+
         self.bar.set_postfix(ret=f"{float(np.mean(event.returns)):.1f}", refresh=False)
         self.bar.update(1)
 
@@ -88,6 +95,8 @@ class _Collect(BaseObserver):
         self.returns: list[np.ndarray] = []
 
     def on_episode(self, event: EpisodeEvent) -> None:
+        import numpy as np
+
         self.returns.append(np.asarray(event.returns))
 
 
@@ -120,6 +129,9 @@ def main(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads or free_cores())
 
+    import numpy as np
+
+    from mbrl_mujoco.config import config_hash, config_to_dict
     from mbrl_mujoco.loop import run_cell
     from mbrl_mujoco.results import StoreWriter
 

@@ -8,8 +8,12 @@ import sys
 
 from mbrl_mujoco.commands import markdown_table
 from mbrl_mujoco.config import PROFILES
-from mbrl_mujoco.profiles import resolve_config
-from mbrl_mujoco.tasks import Task, get_task, task_names
+from typing import TYPE_CHECKING
+
+from mbrl_mujoco.tasks import get_task, task_names
+
+if TYPE_CHECKING:
+    from mbrl_mujoco.tasks import Task
 
 HELP = ("List the tasks as a profile runs them: variant, observation and action sizes, action box, dt, horizon, "
         "episodes, the paper's reward.")
@@ -72,6 +76,8 @@ def _table(rows: list[dict]) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
+    from mbrl_mujoco.profiles import resolve_config
+
     rows, failed = [], []
     for name in task_names():  # the built-in tasks, then the installed plugins
         try:

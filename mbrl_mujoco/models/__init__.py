@@ -9,6 +9,7 @@ from mbrl_mujoco.models.gp import GaussianProcess
 from mbrl_mujoco.models.mlp import AnchoredEnsemble, DeterministicEnsemble, DeterministicNN
 from mbrl_mujoco.models.oracle import Oracle
 from mbrl_mujoco.models.prob_ensemble import ProbabilisticEnsemble
+from mbrl_mujoco.names import MODEL_ENTRY_POINTS
 
 MODELS: dict[str, type[DynamicsModel]] = {
     "det_nn": DeterministicNN,
@@ -25,7 +26,7 @@ LEARNT_MODELS = tuple(name for name, cls in MODELS.items() if cls is not Oracle)
 """The learnt models: the paper's five and PETS's probabilistic ensemble; the oracle (our upper bound) is not one."""
 
 
-ENTRY_POINTS = "mbrl_mujoco.models"
+ENTRY_POINTS = MODEL_ENTRY_POINTS
 """The entry-point group through which a package adds its own models (name = "module:Class")."""
 
 

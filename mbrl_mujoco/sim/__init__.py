@@ -5,10 +5,11 @@ from __future__ import annotations
 from mbrl_mujoco.sim.base import BatchedSim
 from mbrl_mujoco.sim.mujoco_sim import MujocoSim
 from mbrl_mujoco.sim.pybullet_sim import PybulletSim  # pybullet itself is imported only when a PybulletSim is built
+from mbrl_mujoco.names import BACKENDS
 from mbrl_mujoco.tasks import Task
 
 SIMULATORS: dict[str, type[BatchedSim]] = {"mujoco": MujocoSim, "pybullet": PybulletSim}
-BACKENDS = tuple(SIMULATORS)
+"""Backend -> its class, in the order of `names.BACKENDS`."""
 
 
 def make_sim(task: Task, n_copies: int, backend: str = "mujoco") -> BatchedSim:
