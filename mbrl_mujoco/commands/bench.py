@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from importlib import import_module
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -91,11 +90,9 @@ def load_runner(spec: str | None, results: Path, *, ray: bool) -> Callable:
 
     if spec is None:
         return default_runner if ray else CheckpointedRunner(results.with_name(results.name + ".checkpoints"))
-    module, _, name = spec.partition(":")
-    try:
-        return getattr(import_module(module), name)
-    except (ImportError, AttributeError, ValueError) as err:
-        raise ValueError(f"--cell-runner {spec!r} cannot be loaded ({err}); give MODULE:FUNCTION") from None
+    from mbrl_mujoco.plugins import import_target
+
+    return import_target(spec, label=f"--cell-runner {spec!r}")
 
 
 def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Callable[[str, str], Any]:

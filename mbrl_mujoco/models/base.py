@@ -24,11 +24,24 @@ class Prediction(NamedTuple):
 
 @dataclass(frozen=True)
 class FitReport:
-    """Per seed (and member, where there are members) results of one fit, as numpy arrays `(S,)` or `(S × E)`."""
+    """What one fit did, per seed (and per ensemble member where there are members): numpy arrays `(S,)` or `(S × E)`,
+    row k for seed k.
+
+    The loop stores each seed's value after every episode's fit (the mean over members) as the diagnostics
+    `train_epochs`, `train_loss` and `val_loss`; they describe the fit, they do not rank models (each model's loss
+    is its own objective, in its own units). None may be infinite; NaN means "not measured".
+    """
 
     epochs: np.ndarray
+    """Passes over the training rows (the NNs, early stopping included), optimiser steps (the fitted GP), 1 for a
+    closed-form fit, 0 for a model that learns nothing (the oracle)."""
     train_loss: np.ndarray
+    """The model's training objective on its training rows at the weights it keeps: MSE per element of the observation
+    change (deterministic NNs, plus their regulariser where they have one), Gaussian NLL per element (probabilistic
+    ensemble, concrete dropout), negative log marginal likelihood per point (GP)."""
     val_loss: np.ndarray
+    """The same objective on the held-out validation rows; NaN for a model that holds no rows out (the GP, a
+    closed-form fit on the whole buffer)."""
 
 
 class ModelDiverged(RuntimeError):
@@ -55,6 +68,20 @@ class DynamicsModel(abc.ABC):
 
     Inputs are `[observation, action]` `(S × N × in_dim)`, targets the observation change `(S × N × out_dim)`.
     `generators[k]` is seed k's private random stream (initialisation, minibatch order, dropout masks).
+
+    The contract a model of one's own keeps (`mbrl_mujoco.testing.check_model` checks each point):
+
+    - `fit(inputs, targets)` returns a `FitReport` (see there), and a second fit on more rows continues from the
+      first. It raises `ValueError`, before changing the model, for: no rows (N = 0); inputs not
+      `(S × N × in_dim)` or targets not `(S × N × out_dim)` (another width, another seed count); inputs and targets
+      of different row counts; NaN or infinite values. `self.check_fit_data(inputs, targets)` raises exactly these,
+      with messages naming the argument, the shape or value it got and the shape it needs ("inputs must have shape
+      (S=3 × N × 4), got (3, 48, 3)"); call it first. A model needing more rows passes `min_rows`.
+    - `predict(inputs)` returns a `Prediction` whose mean is `(S × B × out_dim)` in the model's dtype and device,
+      with `epistemic`/`aleatoric` None or the same shape, finite and ≥ 0. It raises `ValueError` for queries not
+      `(S × B × in_dim)` or not finite: `self.check_queries(inputs)`.
+    - Seed k's predictions depend only on seed k's data and generator, not on the seeds beside it.
+    - A bad input is a `ValueError`, never another exception: the command line prints its message as one line.
     """
 
     settings: ClassVar[tuple[str, ...]] = ()
