@@ -63,7 +63,7 @@ def test_curves_are_the_seed_mean_and_std_without_smoothing(figures):
     ax = fig.axes[0]
     for model, line in zip(MODELS, ax.get_lines()):
         cell = next(c for c in cells if c.env == "reacher" and c.model == model)
-        np.testing.assert_allclose(line.get_xdata(), np.arange(1, EPISODES + 1))
+        np.testing.assert_allclose(line.get_xdata(), np.arange(EPISODES))  # the store's index: 0 is random
         np.testing.assert_allclose(line.get_ydata(), cell.returns.mean(axis=0))
         assert to_rgb(line.get_color()) == to_rgb(plots.MODEL_STYLES[model]["color"])
     band = ax.collections[0].get_paths()[0].vertices

@@ -114,7 +114,7 @@ def test_entities_and_step_counts(run, task):
         assert len(rows) == n_steps
         assert [r["global_step"] for r in rows] == list(range(n_steps))
         assert [r["step"] for r in rows] == [e.step for e in capture.steps]
-        assert [r["episode"] for r in rows] == [e.episode + 1 for e in capture.steps]  # counted from 1
+        assert [r["episode"] for r in rows] == [e.episode for e in capture.steps]  # the store's index, from 0
         assert len(temporal[f"/obs/{name}/planned"]) == len(planned) - 1  # the last step's prediction has no row
         for part in ("chosen", "executed", "candidates"):
             assert len(temporal[f"/plan/{name}/{part}"]) == len(planned)
@@ -206,18 +206,18 @@ def test_default_records_only_the_last_episode_and_recordings_do_not_mix(run, ta
     replay(capture, other)
     temporal, _ = read_rrd(tmp_path / "last.rrd")
     rows = temporal["/obs/theta_dot/executed"]
-    assert {r["episode"] for r in rows} == {2} and len(rows) == task.horizon
+    assert {r["episode"] for r in rows} == {1} and len(rows) == task.horizon
     np.testing.assert_array_equal(_values(rows, "Scalars:scalars")[:, 0], [e.obs[0, 2] for e in capture.steps[task.horizon :]])
     assert len(read_rrd(first_path)[0]["/obs/theta_dot/executed"]) == 2 * task.horizon  # untouched
-    assert other.recorded_episodes == [2]
+    assert other.recorded_episodes == [1]
 
 
 def test_episode_list_records_those_episodes_only(run, task, tmp_path):
     capture, _, _ = run
-    recorder = RerunRecorder(tmp_path / "first.rrd", task, episodes="1")
+    recorder = RerunRecorder(tmp_path / "first.rrd", task, episodes="0")
     replay(capture, recorder)
     temporal, _ = read_rrd(tmp_path / "first.rrd")
-    assert {r["episode"] for r in temporal["/reward"]} == {1}
+    assert {r["episode"] for r in temporal["/reward"]} == {0}
     assert "/world/plan" not in temporal  # the first episode is random: nothing was planned
 
 
@@ -230,7 +230,7 @@ def test_epistemic_band_is_two_sigma_around_the_one_step_prediction(run, task, t
             variance = rng.uniform(0.0, 0.1, size=e.plan.predicted.shape)
             e = dataclasses.replace(e, plan=dataclasses.replace(e.plan, epistemic=variance))
         steps.append(e)
-    recorder = RerunRecorder(tmp_path / "band.rrd", task, episodes="2", seed=RECORDED)
+    recorder = RerunRecorder(tmp_path / "band.rrd", task, episodes="1", seed=RECORDED)
     replay(capture, recorder, steps=steps)
     temporal, _ = read_rrd(tmp_path / "band.rrd")
     s = capture.seeds.index(RECORDED)
@@ -279,7 +279,8 @@ def test_episode_selection_and_seed_are_validated(tmp_path, task):
     assert EpisodeSelection.parse("last").mode == "last"
     assert EpisodeSelection.parse(" ALL ").mode == "all"
     assert EpisodeSelection.parse("1,5,10").episodes == {1, 5, 10}
-    for bad in ("first", "1,x", "", "-1", "0"):
+    assert EpisodeSelection.parse("0").episodes == {0}  # the random episode, as the store counts
+    for bad in ("first", "1,x", "", "-1"):
         with pytest.raises(ValueError, match="record-episodes"):
             EpisodeSelection.parse(bad)
     recorder = RerunRecorder(tmp_path / "seed.rrd", task, seed=4)
@@ -350,7 +351,7 @@ def _cli_error(argv, capsys) -> str:
         (["--record", "{tmp}/missing/run.rrd"], "does not exist"),
         (["--record", "/proc/run.rrd"], "cannot be written"),
         (["--record", "{tmp}/run.rrd", "--record-episodes", "first"], "'last', 'all' or comma-separated"),
-        (["--record", "{tmp}/run.rrd", "--record-episodes", "2,3"], "there is no episode 3"),
+        (["--record", "{tmp}/run.rrd", "--record-episodes", "1,2"], r"2 episodes \(0–1\), so there is no episode 2"),
         (["--record", "{tmp}/run.rrd", "--record-seed", "7"], r"--record-seed 7 is not one of the run's seeds \[0, 1\]"),
         (["--record-seed", "1"], "--record-seed needs --record"),
     ],
@@ -403,6 +404,6 @@ def test_cli_records_the_chosen_seeds_last_episode(tmp_path, task):
     assert main(QUICK + ["--no-store", "--record", str(path), "--record-seed", "1"]) == 0
     temporal, static = read_rrd(path)
     rows = temporal["/obs/cos_theta/executed"]
-    assert len(rows) == task.horizon and {r["episode"] for r in rows} == {2}
+    assert len(rows) == task.horizon and {r["episode"] for r in rows} == {1}  # the second: 0 is random
     assert len(temporal["/world/plan"]) == task.horizon
     assert "seed 1" in static["/about"]["TextDocument:text"][0]

@@ -81,14 +81,14 @@ def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row])
         if cell is None:
             continue
         style = model_style(row, rows)
-        episodes = np.arange(1, cell.n_episodes + 1)
+        episodes = np.arange(cell.n_episodes)  # the store's episode index: 0 is the random episode
         ax.plot(episodes, cell.curve_mean, label=row_label(row), linewidth=1.4, **style)
         if cell.n_seeds > 1:
             ax.fill_between(episodes, cell.curve_mean - cell.curve_std, cell.curve_mean + cell.curve_std,
                             color=style["color"], alpha=0.12 if row[0] != "oracle" else 0.07, linewidth=0)
     n_seeds = sorted({c.n_seeds for c in cells if c.env == env})
     ax.set_title(task_label(env))
-    ax.set_xlabel("episode")
+    ax.set_xlabel("episode (0: random)")
     ax.set_ylabel("return")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.margins(x=0.01)
@@ -136,7 +136,7 @@ def figure_grid(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequenc
                     handles.append(h)
                     labels.append(lab)
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6), frameon=False)
-        fig.suptitle(f"Learning curves ({_caption_seeds(cells)}, no smoothing; episode 1 is random)", fontsize=10)
+        fig.suptitle(f"Learning curves ({_caption_seeds(cells)}, no smoothing; episode 0 is random)", fontsize=10)
     return fig
 
 

@@ -2,7 +2,8 @@
 recording is asked for, so the command line starts without it.
 
     --record PATH.rrd          write a rerun recording of the run (open it with `rerun PATH.rrd`)
-    --record-episodes WHICH    'last' (default), 'all', or episode numbers such as 1,5,10 (from 1, as the plots count)
+    --record-episodes WHICH    'last' (default), 'all', or episode numbers such as 0,5,10 (from 0, the random episode,
+                               as the store, the tables and the plots count)
     --record-seed SEED         which of the run's seeds to record (default: the first)
 
 The number of candidate plans drawn is the planner's own `planner.n_runners_up` (`--set planner.n_runners_up=5`).
@@ -24,15 +25,15 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class EpisodeSelection:
-    """Which episodes to record: `mode` 'last', 'all', or 'list' (then `episodes`, counted from 1 as the plots and
-    the recording's `episode` timeline count them: episode 1 is the random one)."""
+    """Which episodes to record: `mode` 'last', 'all', or 'list' (then `episodes`, counted from 0 as the store, the
+    plots and the recording's `episode` timeline count them: episode 0 is the random one)."""
 
     mode: str = "last"
     episodes: frozenset[int] = frozenset()
 
     @classmethod
     def parse(cls, text: str | EpisodeSelection) -> EpisodeSelection:
-        """'last', 'all', or comma-separated episode numbers (from 1) such as '1,5,10'."""
+        """'last', 'all', or comma-separated episode numbers (from 0) such as '0,5,10'."""
         if isinstance(text, EpisodeSelection):
             return text
         text = str(text).strip().lower()
@@ -42,10 +43,10 @@ class EpisodeSelection:
             episodes = frozenset(int(part) for part in text.split(","))
         except ValueError:
             raise ValueError(
-                f"--record-episodes must be 'last', 'all' or comma-separated episode numbers like '1,5,10'; got {text!r}"
+                f"--record-episodes must be 'last', 'all' or comma-separated episode numbers like '0,5,10'; got {text!r}"
             ) from None
-        if min(episodes) < 1:
-            raise ValueError(f"--record-episodes numbers count from 1 (the first, random episode); got {text!r}")
+        if min(episodes) < 0:
+            raise ValueError(f"--record-episodes numbers count from 0 (the first, random episode); got {text!r}")
         return cls("list", episodes)
 
     def __str__(self) -> str:
@@ -119,7 +120,8 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--record-episodes", type=_argument_type(EpisodeSelection.parse), metavar="WHICH",
-        help="episodes to record: last (default), all, or 0-based numbers such as 0,5,9",
+        help="episodes to record: last (default), all, or numbers such as 0,5,9, counted from 0 (the random first "
+             "episode) as the store, `table` and `plot` count them",
     )
     group.add_argument("--record-seed", type=int, metavar="SEED", help="which of the run's seeds to record (default: the first)")
 
@@ -139,10 +141,10 @@ def record_observer(args: argparse.Namespace, config: RunConfig) -> RerunRecorde
     if seed not in config.seeds:
         parser.error(f"--record-seed {seed} is not one of the run's seeds {list(config.seeds)}")
     selection = args.record_episodes or EpisodeSelection()
-    missing = sorted(e for e in selection.episodes if e > config.episodes)
+    missing = sorted(e for e in selection.episodes if e >= config.episodes)
     if missing:
         parser.error(
-            f"--record-episodes {selection}: the run has {config.episodes} episodes (1–{config.episodes}), "
+            f"--record-episodes {selection}: the run has {config.episodes} episodes (0–{config.episodes - 1}), "
             f"so there is no episode {', '.join(map(str, missing))}"
         )
     from mbrl_mujoco.tasks import get_task

@@ -6,7 +6,7 @@ file through a recording stream of its own, so several recordings in one process
 `rerun PATH.rrd`; viz/README.md describes the layout.
 
 Timelines: `step` (control step within the episode), `global_step` (control steps since the run started) and
-`episode` (from 1, as the plots count). Entities, for the recorded seed (`<name>` is an observation dimension's
+`episode` (from 0, the random episode, as the store, the tables and the plots count). Entities, for the recorded seed (`<name>` is an observation dimension's
 name):
 
 | entity | what | when |
@@ -161,7 +161,7 @@ class RerunRecorder(BaseObserver):
 
     def on_step(self, event: StepEvent) -> None:
         episode = event.episode
-        wanted = self.selection.mode != "list" or episode + 1 in self.selection.episodes
+        wanted = self.selection.mode != "list" or episode in self.selection.episodes
         if wanted:
             self._rows.append(self._row(event, self._global_step))
         self._global_step += 1
@@ -230,7 +230,7 @@ class RerunRecorder(BaseObserver):
         return [
             rr.TimeColumn("step", sequence=[r.step for r in rows]),
             rr.TimeColumn("global_step", sequence=[r.global_step for r in rows]),
-            rr.TimeColumn("episode", sequence=[r.episode + 1 for r in rows]),
+            rr.TimeColumn("episode", sequence=[r.episode for r in rows]),
         ]
 
     def _write_episode(self, rows: list[_Row]) -> None:
@@ -267,7 +267,7 @@ class RerunRecorder(BaseObserver):
 
         if plan_rows:
             self._write_plans(rows, plan_rows, visited, qpos, horizon)
-        self.recorded_episodes.append(rows[0].episode + 1)
+        self.recorded_episodes.append(rows[0].episode)
 
     def _write_plans(
         self, rows: list[_Row], plan_rows: list[int], visited: np.ndarray, qpos: np.ndarray, horizon: int
