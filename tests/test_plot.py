@@ -55,8 +55,9 @@ def test_one_png_per_task_a_grid_compute_bars_and_the_aggregate(figures):
         assert image.size[0] > 600 and image.size[1] > 400
 
 
-def test_curves_are_the_seed_mean_and_std_without_smoothing(figures):
-    """The plotted line is exactly the per-episode mean over seeds, and the band ±1 std, in the model's colour."""
+def test_curves_are_the_seed_mean_and_standard_error_without_smoothing(figures):
+    """The plotted line is exactly the per-episode mean over seeds, and the band ± 1 standard error, light, in the
+    model's colour, and the legend says what the band is."""
     with ResultsStore(figures / "r.db", readonly=True) as store:
         cells = summarize(store)
     fig = plots.figure_curves(cells, "reacher", ROWS)
@@ -68,9 +69,22 @@ def test_curves_are_the_seed_mean_and_std_without_smoothing(figures):
         assert to_rgb(line.get_color()) == to_rgb(plots.MODEL_STYLES[model]["color"])
     band = ax.collections[0].get_paths()[0].vertices
     cell = next(c for c in cells if c.env == "reacher" and c.model == "det_nn")
-    std = cell.returns.std(axis=0, ddof=1)
-    assert band[:, 1].max() == pytest.approx((cell.returns.mean(axis=0) + std).max())
-    assert band[:, 1].min() == pytest.approx((cell.returns.mean(axis=0) - std).min())
+    se = cell.returns.std(axis=0, ddof=1) / np.sqrt(len(SEEDS))
+    assert band[:, 1].max() == pytest.approx((cell.returns.mean(axis=0) + se).max())
+    assert band[:, 1].min() == pytest.approx((cell.returns.mean(axis=0) - se).min())
+    assert ax.collections[0].get_alpha() <= 0.1
+    assert ax.get_legend().get_title().get_text() == "mean of 3 seeds, band ± 1 standard error"
+
+
+def test_the_caption_names_a_row_with_fewer_seeds(figures):
+    import dataclasses
+
+    with ResultsStore(figures / "r.db", readonly=True) as store:
+        cells = summarize(store)
+    fewer = [dataclasses.replace(c, returns=c.returns[:1]) if c.model == "gp" else c for c in cells]
+    fig = plots.figure_curves(fewer, "reacher", ROWS)
+    assert fig.axes[0].get_legend().get_title().get_text() == (
+        "mean of 3 seeds, band ± 1 standard error (Gaussian Process: 1 seed)")
 
 
 def test_colours_are_the_same_on_every_figure(figures):
@@ -81,14 +95,39 @@ def test_colours_are_the_same_on_every_figure(figures):
         assert [to_rgb(line.get_color()) for line in ax.get_lines()] == [
             to_rgb(plots.MODEL_STYLES[m]["color"]) for m in MODELS
         ]
-    bars = plots.figure_compute(cells, list(ENVS), ROWS).axes[0]
-    assert bars.get_yscale() == "log"
-    heights = sorted({round(p.get_height(), 9) for p in bars.patches})
-    assert heights == [0.1, 1.0, 10.0]
-    assert bars.get_title().endswith("in lockstep") and not any(p.get_hatch() for p in bars.patches)
+    marks = plots.figure_compute(cells, list(ENVS), ROWS).axes[0].get_lines()
+    assert [to_rgb(line.get_color()) for line in marks] == [
+        to_rgb(plots.MODEL_STYLES[m]["color"]) for m in MODELS for _ in ENVS]
 
 
-def test_a_cell_pooled_from_several_runs_is_hatched(figures):
+def test_compute_time_is_one_mark_per_cell_on_named_duration_ticks(figures):
+    """Each cell's whole wall-clock as one dot in its task's column (no bars from an arbitrary floor), on a log axis
+    whose only ticks are named durations."""
+    with ResultsStore(figures / "r.db", readonly=True) as store:
+        cells = summarize(store)
+    ax = plots.figure_compute(cells, list(ENVS), ROWS).axes[0]
+    assert ax.get_yscale() == "log" and not ax.patches
+    marks = ax.get_lines()
+    assert len(marks) == len(ENVS) * len(MODELS) and all(line.get_marker() == "o" for line in marks)
+    for line, (model, env) in zip(marks, [(m, e) for m in MODELS for e in ENVS]):
+        cell = next(c for c in cells if (c.env, c.model) == (env, model))
+        assert line.get_ydata()[0] == pytest.approx(cell.wall)  # 6 episodes × 0.1, 1, 10 s
+        assert abs(line.get_xdata()[0] - ENVS.index(env)) < 0.5  # within its task's column
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels == ["1 s", "10 s", "1 min"]  # the walls are 0.6, 6 and 60 s: framed by the named ticks
+    assert not ax.yaxis.get_minorticklocs().size
+    bottom, top = ax.get_ylim()
+    assert bottom < 0.6 and top > 60  # every mark in view
+    assert ax.get_title().endswith("seeds in lockstep")
+
+
+def test_time_ticks_frame_the_range_with_named_durations():
+    assert plots.time_ticks(90, 5 * 3600) == [(60, "1 min"), (600, "10 min"), (3600, "1 h"), (36_000, "10 h")]
+    assert plots.time_ticks(600, 600) == [(600, "10 min")]
+    assert plots.time_ticks(0.01, 1e9)[0] == (1, "1 s") and plots.time_ticks(0.01, 1e9)[-1] == (3_600_000, "1000 h")
+
+
+def test_a_cell_pooled_from_several_runs_is_hollow(figures):
     import dataclasses
 
     with ResultsStore(figures / "r.db", readonly=True) as store:
@@ -96,9 +135,9 @@ def test_a_cell_pooled_from_several_runs_is_hatched(figures):
     pooled = [dataclasses.replace(c, run_ids=(c.run_ids[0], 99)) if (c.env, c.model) == ("reacher", "gp") else c
               for c in cells]
     ax = plots.figure_compute(pooled, list(ENVS), ROWS).axes[0]
-    hatched = [(round(p.get_x() + p.get_width() / 2), p.get_hatch()) for p in ax.patches if p.get_hatch()]
-    assert hatched == [(ENVS.index("reacher"), "///")]  # gp's bar in the reacher group, and only it
-    assert "hatched: the sum of runs" in ax.get_title()
+    hollow = [round(line.get_xdata()[0]) for line in ax.get_lines() if line.get_markerfacecolor() == "none"]
+    assert hollow == [ENVS.index("reacher")]  # gp's mark in the reacher column, and only it
+    assert "hollow: the sum of runs" in ax.get_title()
 
 
 def test_env_filter_and_bad_input(figures, capsys):

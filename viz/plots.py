@@ -1,4 +1,4 @@
-"""Figures from the results store: learning curves as in the paper's Figure 1 and compute-time bars (matplotlib, Agg).
+"""Figures from the results store: learning curves as in the paper's Figure 1 and compute time (matplotlib, Agg).
 
 Input is `mbrl_mujoco.statistics.summarize`'s list of CellSummary. Every figure gives a model the same colour.
 """
@@ -15,8 +15,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no display; set before pyplot is imported
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.ticker import MaxNLocator, NullLocator  # noqa: E402
 
 from mbrl_mujoco.statistics import CellSummary  # noqa: E402
 from mbrl_mujoco.viz.tables import Row, row_label, task_label  # noqa: E402
@@ -74,8 +74,21 @@ def model_style(row: Row, rows: Sequence[Row] = ()) -> dict:
     return style
 
 
+BAND_ALPHA = 0.10
+"""Opacity of a curve's band: light enough that seven overlapping bands leave every line readable."""
+
+
+def curve_band(cell: CellSummary) -> tuple[np.ndarray, np.ndarray]:
+    """The band drawn around a cell's curve: the seed mean ± 1 standard error over seeds, std(ddof=1)/sqrt(seeds),
+    per episode `(E,)` each. The standard error, not the standard deviation: the band says how well the seeds pin
+    the curve down, so two curves whose bands are apart differ by more than seed noise; seven s.d. bands covered
+    one another."""
+    se = cell.curve_std / math.sqrt(cell.n_seeds)
+    return cell.curve_mean - se, cell.curve_mean + se
+
+
 def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row]) -> None:
-    """Seed-mean return per episode with a ±1 standard deviation band over seeds; no smoothing."""
+    """Seed-mean return per episode with a band of ± 1 standard error over seeds (`curve_band`); no smoothing."""
     for row in rows:
         cell = next((c for c in cells if c.env == env and c.row == row), None)
         if cell is None:
@@ -84,8 +97,8 @@ def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row])
         episodes = np.arange(cell.n_episodes)  # the store's episode index: 0 is the random episode
         ax.plot(episodes, cell.curve_mean, label=row_label(row), linewidth=1.4, **style)
         if cell.n_seeds > 1:
-            ax.fill_between(episodes, cell.curve_mean - cell.curve_std, cell.curve_mean + cell.curve_std,
-                            color=style["color"], alpha=0.12 if row[0] != "oracle" else 0.07, linewidth=0)
+            low, high = curve_band(cell)
+            ax.fill_between(episodes, low, high, color=style["color"], alpha=BAND_ALPHA, linewidth=0)
     n_seeds = sorted({c.n_seeds for c in cells if c.env == env})
     ax.set_title(task_label(env))
     ax.set_xlabel("episode (0: random)")
@@ -96,8 +109,15 @@ def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row])
 
 
 def _caption_seeds(cells: Sequence[CellSummary]) -> str:
-    seeds = sorted({c.n_seeds for c in cells})
-    return f"mean ± 1 s.d. over {'/'.join(map(str, seeds))} seed{'s' if seeds != [1] else ''}"
+    """What a curve and its band are, e.g. "mean of 5 seeds, band ± 1 standard error"; rows with another seed count
+    (a cell whose seeds are still running) are named with theirs."""
+    counts = [c.n_seeds for c in cells]
+    usual = max(set(counts), key=counts.count)
+    text = f"mean of {usual} seed{'s' if usual != 1 else ''}" + (", band ± 1 standard error" if max(counts) > 1 else "")
+    others = {row_label(c.row): c.n_seeds for c in cells if c.n_seeds != usual}
+    if others:
+        text += " (" + ", ".join(f"{label}: {n} seed{'s' if n != 1 else ''}" for label, n in others.items()) + ")"
+    return text
 
 
 LEGEND_INSIDE = 6
@@ -140,31 +160,56 @@ def figure_grid(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequenc
     return fig
 
 
+TIME_TICKS = ((1, "1 s"), (10, "10 s"), (60, "1 min"), (600, "10 min"), (3600, "1 h"), (36_000, "10 h"),
+              (360_000, "100 h"), (3_600_000, "1000 h"))
+"""The compute figure's tick marks (seconds, label): round durations a reader knows, about a decade apart."""
+
+VARIANT_MARKERS = ("s", "^", "D", "v")
+"""Markers of a model's variants in the compute figure, in the order they appear (its own configuration: a dot)."""
+
+
+def time_ticks(low: float, high: float) -> list[tuple[float, str]]:
+    """The TIME_TICKS that frame [low, high] seconds: the last at or below `low` through the first at or above
+    `high` (the end ticks where the data lie beyond them)."""
+    first = max([i for i, (s, _) in enumerate(TIME_TICKS) if s <= low], default=0)
+    last = min([i for i, (s, _) in enumerate(TIME_TICKS) if s >= high], default=len(TIME_TICKS) - 1)
+    return list(TIME_TICKS[first : last + 1])
+
+
 def figure_compute(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequence[Row]):
-    """Wall-clock seconds per episode (all seeds of a cell together), grouped by task, log scale. A cell pooled from
-    runs of a few seeds each is hatched: its time is the sum of those runs'."""
+    """Wall-clock time of each cell (all its seeds and episodes), a mark per model beside the others within its
+    task's column, on a log axis ticked in named durations (`TIME_TICKS`). A cell pooled from runs of a few seeds
+    each is a hollow mark: its time is the sum of those runs'."""
+    variants = [v for v in dict.fromkeys(r[1] for r in rows) if v]
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(max(4.6, 1.3 * len(envs) + 1.2), 3.6), layout="constrained")
-        width = 0.84 / max(1, len(rows))
+        step = 0.7 / max(1, len(rows))
+        walls = [c.wall for c in cells if c.env in envs and c.wall > 0]
         for i, row in enumerate(rows):
-            found = [next((c for c in cells if c.env == env and c.row == row), None) for env in envs]
-            heights = [np.nan if c is None else c.wall_per_episode for c in found]
-            x = np.arange(len(envs)) + (i - (len(rows) - 1) / 2) * width
-            bars = ax.bar(x, heights, width=width * 0.9, color=model_style(row, rows)["color"],
-                          label=row_label(row), linewidth=0, alpha=1.0 if not row[1] else 0.55)
-            for bar, cell in zip(bars, found):
-                if cell is not None and cell.pooled:
-                    bar.set(hatch="///", edgecolor="white")
+            style = model_style(row, rows)
+            marker = VARIANT_MARKERS[variants.index(row[1]) % len(VARIANT_MARKERS)] if row[1] else "o"
+            for j, env in enumerate(envs):
+                cell = next((c for c in cells if c.env == env and c.row == row), None)
+                if cell is None or not cell.wall > 0:
+                    continue
+                ax.plot([j + (i - (len(rows) - 1) / 2) * step], [cell.wall], marker=marker, markersize=6,
+                        color=style["color"], markerfacecolor="none" if cell.pooled else style["color"],
+                        linestyle="none")
         ax.set_yscale("log")
+        low, high = min(walls, default=1.0), max(walls, default=1.0)
+        ticks = time_ticks(low, high)
+        ax.set_yticks([s for s, _ in ticks], [label for _, label in ticks])
+        ax.yaxis.set_minor_locator(NullLocator())  # the named ticks only: no "3 × 10¹"
+        ax.set_ylim(min(low, ticks[0][0]) / 1.5, max(high, ticks[-1][0]) * 1.5)
         ax.set_xticks(np.arange(len(envs)), [TICK_LABELS.get(e, task_label(e)) for e in envs])
-        ax.set_ylabel("wall-clock per episode [s]")
+        ax.set_xlim(-0.5, len(envs) - 0.5)
+        ax.set_ylabel("wall-clock per cell (log scale)")
         pooled = any(c.pooled for c in cells)
-        ax.set_title("Compute time per episode, all seeds of a cell"
-                     + ("\n(hatched: the sum of runs of a few seeds each)" if pooled else " in lockstep"))
+        ax.set_title("Compute time of a cell: all its seeds and episodes"
+                     + ("\n(hollow: the sum of runs of a few seeds each)" if pooled else ", seeds in lockstep"))
         ax.grid(axis="x", visible=False)
-        ax.grid(axis="y", which="minor", alpha=0.12, linewidth=0.4)
-        handles = [Patch(color=model_style(r, rows)["color"], alpha=1.0 if not r[1] else 0.55, linewidth=0)
-                   for r in rows]  # never hatched
+        handles = [Line2D([], [], marker=VARIANT_MARKERS[variants.index(r[1]) % len(VARIANT_MARKERS)] if r[1] else "o",
+                          color=model_style(r, rows)["color"], linestyle="none") for r in rows]
         fig.legend(handles, [row_label(r) for r in rows], loc="outside lower center", ncols=min(3, len(rows)),
                    frameon=False)
     return fig
