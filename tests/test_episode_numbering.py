@@ -41,7 +41,7 @@ def test_the_table_the_curves_and_the_recorder_count_the_same_episode(cells):
 
     table = render(cells, "markdown")
     efficiency = table.split("### Sample efficiency")[1].split("###")[0]
-    assert "counted from 0 (the random episode)" in efficiency
+    assert "mean of episode 0 over all models and seeds" in efficiency  # the random episode is episode 0
     assert "| Deterministic NN | 2 |" in efficiency
 
     line = plots.figure_curves(cells, "pendulum", [("det_nn", ""), ("oracle", "")]).axes[0].get_lines()[0]

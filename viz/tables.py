@@ -184,10 +184,11 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
         table("Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
               "percentile bootstrap interval of their mean (scipy.stats.bootstrap, 10000 resamples)",
               lambda c: f"± {_num(c.se_seed)} [{_num(c.ci_low)}, {_num(c.ci_high)}]"),
-        table("Sample efficiency", f"the first episode whose seed-mean return reaches {fraction} % of the way "
+        # "episodes before" it is also the index of the episode that reaches it, as the store, the curves and
+        # --record-episodes count (from 0, the random episode); the published tables keep this wording.
+        table("Sample efficiency", f"episodes before the seed-mean return first reaches {fraction} % of the way "
               "from the random policy (mean of episode 0 over all models and seeds) to the oracle (its mean over "
-              "episodes 1 onward), counted from 0 (the random episode) as the store and the curves count, so also "
-              "the episodes the model learnt from before it; — when never reached or without an oracle run",
+              "episodes 1 onward); — when never reached or without an oracle run",
               lambda c: "—" if c.episodes_to_threshold is None else str(c.episodes_to_threshold)),
         table("Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
               "robust", lambda c: _num(c.robustness)),
