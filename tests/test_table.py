@@ -301,3 +301,96 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
         assert line in ranks
     assert cli_main(["table", "--results", str(full), "--format", "json", "--against-paper"]) == 2
     assert "the comparison with the paper is a markdown or latex table, not json" in capsys.readouterr().err
+
+
+def add_paper_group(path):
+    """The same pendulum cells once more under the paper profile: a store of two (profile, backend) groups."""
+    with ResultsStore(path) as store:
+        for (env, model), returns in KNOWN.items():
+            if env != "pendulum":
+                continue
+            cell = {"env": env, "model": model, "backend": "mujoco", "profile": "paper"}
+            run = store.start_run(cell=cell, config={**cell, "seeds": SEEDS}, seeds=SEEDS)
+            for e in range(EPISODES):
+                store.add_episode(run, SEEDS, EpisodeEvent(e, np.array([r[e] for r in returns], float)),
+                                  wall_s=WALL[model])
+            store.finish_run(run)
+
+
+@pytest.mark.parametrize("fmt", ["markdown", "latex"])
+def test_the_paper_format_table_of_every_group_comes_first(store_path, fmt):
+    add_paper_group(store_path)
+    text = table(store_path, fmt)
+    titles = re.findall(r"### (.+)" if fmt == "markdown" else r"\\caption\{([^:]+):", text)
+    assert titles[:2] == ["Returns (profile paper, backend mujoco)", "Returns (profile quick, backend mujoco)"]
+    assert not any(t.startswith("Returns") for t in titles[2:]) and len(titles) > 4
+
+
+def test_the_section_names_are_in_the_help(capsys):
+    from mbrl_mujoco.viz.tables import SECTIONS
+
+    with pytest.raises(SystemExit):
+        cli_main(["table", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert all(f"{name}: " in text for name in SECTIONS)
+
+
+@pytest.mark.parametrize("fmt", ["markdown", "latex"])
+def test_a_section_alone_in_markdown_and_latex(store_path, fmt):
+    add_paper_group(store_path)
+    text = table(store_path, fmt, "--section", "compute")
+    titles = re.findall(r"### (.+)" if fmt == "markdown" else r"\\caption\{([^:]+):", text)
+    assert titles == ["Compute time (profile paper, backend mujoco)", "Compute time (profile quick, backend mujoco)"]
+    assert ("2.5×" in text) == (fmt == "markdown")  # det_ensemble 5 s against det_nn 2 s per episode
+    diagnostics = table(store_path, fmt, "--section", "diagnostics")
+    assert "one-step prediction error" in diagnostics and "Returns" not in diagnostics
+
+
+def test_a_section_alone_in_csv_keeps_the_key_and_the_sections_columns(store_path):
+    rows = list(csv.DictReader(io.StringIO(table(store_path, "csv", "--section", "returns"))))
+    assert list(rows[0]) == ["profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds",
+                             "episodes", "count", "mean", "se", "best"]
+    det_nn = next(r for r in rows if (r["task"], r["model"]) == ("pendulum", "det_nn"))
+    assert float(det_nn["mean"]) == pytest.approx(hand_mean_se(KNOWN[("pendulum", "det_nn")])[0])
+    aggregate = list(csv.DictReader(io.StringIO(table(store_path, "csv", "--section", "aggregate"))))
+    assert {r["model"] for r in aggregate} == {"det_nn", "det_ensemble"}  # the oracle has no normalised score
+    assert all(k in _KEYS or k.startswith("aggregate_") for k in aggregate[0])
+
+
+_KEYS = ("profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
+
+
+def test_a_section_alone_in_json(store_path):
+    data = json.loads(table(store_path, "json", "--section", "robustness"))
+    assert data["section"] == "robustness" and set(data) == {"section", "cells"}
+    det_nn = next(c for c in data["cells"] if (c["task"], c["model"]) == ("pendulum", "det_nn"))
+    assert set(det_nn) == {*_KEYS, "robustness"}
+    assert det_nn["robustness"] == pytest.approx(hand_seed_std(KNOWN[("pendulum", "det_nn")]))
+    assert "statistic" in json.loads(table(store_path, "json", "--section", "returns"))
+    improvement = json.loads(table(store_path, "json", "--section", "improvement"))["aggregate"][0]
+    assert "improvement" in improvement and "rows" not in improvement
+    aggregate = json.loads(table(store_path, "json", "--section", "aggregate"))["aggregate"][0]
+    assert "rows" in aggregate and "improvement" not in aggregate
+
+
+def test_bad_sections_are_clear_errors(store_path, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli_main(["table", "--results", str(store_path), "--section", "headline"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'headline'" in err and "'returns', 'seeds', 'sample-efficiency'" in err
+    assert cli_main(["table", "--results", str(store_path), "--section", "returns", "--against-paper"]) == 2
+    assert "give it or --section, not both" in capsys.readouterr().err
+    one_task = tmp_path / "one.db"
+    with ResultsStore(one_task) as store:
+        cell = {"env": "pendulum", "model": "det_nn", "backend": "mujoco", "profile": "quick"}
+        run = store.start_run(cell=cell, config=cell, seeds=SEEDS)
+        store.add_episode(run, SEEDS, EpisodeEvent(0, np.zeros(3)), wall_s=1.0)
+        store.finish_run(run)
+    for fmt in ("markdown", "json", "csv"):
+        assert cli_main(["table", "--results", str(one_task), "--section", "aggregate", "--format", fmt]) == 2
+        assert "these runs give no 'aggregate' table (IQM and mean over tasks" in capsys.readouterr().err
+    from mbrl_mujoco.viz.tables import render
+
+    with pytest.raises(ValueError, match="unknown section 'x'; valid sections: returns, seeds"):
+        render([object()], "markdown", section="x")

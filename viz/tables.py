@@ -24,6 +24,34 @@ if TYPE_CHECKING:
 
 FORMATS = ("markdown", "latex", "csv", "json")
 
+SECTIONS = {
+    "returns": "the paper's Table 1 layout: mean return ± standard error per model and task",
+    "seeds": "standard error over the per-seed means and their 95 % bootstrap interval",
+    "sample-efficiency": "episodes before the seed mean reaches 80 % of the way from random to the oracle",
+    "robustness": "seed-to-seed standard deviation of the per-seed means",
+    "compute": "wall-clock per cell and its ratio to det_nn",
+    "time-split": "seconds per episode in planning / training / simulation / diagnostics",
+    "diagnostics": "the models' prediction error, NLL and calibration",
+    "aggregate": "IQM and mean over tasks of the oracle-normalised scores (two tasks or more)",
+    "improvement": "probability that one model's seed beats another's (two tasks or more)",
+}
+"""`table --section NAME`: the parts of the output, in the order printed (name → what it holds)."""
+
+_KEY_COLUMNS = ("profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
+"""The CSV and JSON columns that say which cell a record is, kept in every section."""
+_SECTION_COLUMNS = {
+    "returns": ("mean", "se", "best"),
+    "seeds": ("se_seed", "ci_low", "ci_high"),
+    "sample-efficiency": ("episodes_to_threshold", "threshold_fraction", "random_return", "oracle_return"),
+    "robustness": ("robustness",),
+    "compute": ("wall_s", "wall_rel_det_nn", "wall_per_episode_s"),
+    "time-split": ("time_",),
+    "diagnostics": ("diag_",),
+    "aggregate": ("aggregate_",),
+    "improvement": ("p_improvement_over_",),
+}
+"""Per section, its CSV and JSON columns: those names, or (ending in '_') every column starting with it."""
+
 MODEL_LABELS = {
     "det_nn": "Deterministic NN",
     "det_ensemble": "Deterministic Ensemble",
@@ -88,6 +116,7 @@ class Table:
     """One rendered-independent table: a title, a note, column keys (tasks), rows ((model, variant)) of cell texts.
 
     `cells[(row, env)]` is (text, bold); the text uses `±` and `×`, which each format renders its own way.
+    `section` is its part of the output (a key of SECTIONS; '' for the comparison with the paper).
     """
 
     title: str
@@ -95,6 +124,7 @@ class Table:
     rows: list[Row]
     envs: list[str]
     cells: dict[tuple[Row, str], tuple[str, bool]]
+    section: str = ""
 
 
 PAPER_TABLE1 = {
@@ -168,9 +198,9 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     profile, backend = cells[0].profile, cells[0].backend
     where = f"profile {profile}, backend {backend}"
 
-    def table(title: str, note: str, text: Callable[[CellSummary], str], bold: set | None = None) -> Table:
+    def table(section: str, title: str, note: str, text: Callable[[CellSummary], str], bold: set | None = None) -> Table:
         return Table(title=f"{title} ({where})", note=note, rows=rows, envs=envs,
-                     cells={key: (text(c), key in (bold or ())) for key, c in by_key.items()})
+                     cells={key: (text(c), key in (bold or ())) for key, c in by_key.items()}, section=section)
 
     walls = det_nn_walls(cells)
     first: dict[str, CellSummary] = {}
@@ -178,31 +208,31 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
         first.setdefault(c.env, c)
     fraction = round(SAMPLE_EFFICIENCY_FRACTION * 100)
     tables = [
-        table("Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
+        table("returns", "Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
               + ", ".join(f"{task_label(e)} {c.n_episodes}×{c.n_seeds}" for e, c in first.items()),
               lambda c: _mean_se(c, cells), best),
-        table("Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
+        table("seeds", "Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
               "percentile bootstrap interval of their mean (scipy.stats.bootstrap, 10000 resamples)",
               lambda c: f"± {_num(c.se_seed)} [{_num(c.ci_low)}, {_num(c.ci_high)}]"),
         # "episodes before" it is also the index of the episode that reaches it, as the store, the curves and
         # --record-episodes count (from 0, the random episode); the published tables keep this wording.
-        table("Sample efficiency", f"episodes before the seed-mean return first reaches {fraction} % of the way "
+        table("sample-efficiency", "Sample efficiency", f"episodes before the seed-mean return first reaches {fraction} % of the way "
               "from the random policy (mean of episode 0 over all models and seeds) to the oracle (its mean over "
               "episodes 1 onward); — when never reached or without an oracle run",
               lambda c: "—" if c.episodes_to_threshold is None else str(c.episodes_to_threshold)),
-        table("Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
+        table("robustness", "Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
               "robust", lambda c: _num(c.robustness)),
-        table("Compute time", "wall-clock of the whole cell (its seeds run together; the sum over its runs, marked "
+        table("compute", "Compute time", "wall-clock of the whole cell (its seeds run together; the sum over its runs, marked "
               "'in N runs', where its seeds ran separately) and relative to det_nn on the same task (of the same "
               "variant where it ran)",
               lambda c: _wall(c.wall, _reference_wall(walls, c), len(c.run_ids))),
-        table("Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
+        table("time-split", "Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
               lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True) for k in TIME_PARTS)),
     ]
     present = {name for c in cells for name in c.diagnostics}
     for name, (title, note) in DIAGNOSTIC_TABLES.items():
         if name in present:
-            tables.append(table(f"Model diagnostics: {title}", f"{note}; measured on each episode before training "
+            tables.append(table("diagnostics", f"Model diagnostics: {title}", f"{note}; measured on each episode before training "
                                 "on it, mean over episodes 1 onward and seeds; — where the model reports no variance",
                                 lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
     return tables + aggregate_tables(cells)
@@ -253,14 +283,14 @@ def aggregate_tables(cells: Sequence[CellSummary]) -> list[Table]:
     return [
         Table(title=f"Aggregate over tasks ({where})",
               note=note + "; highest IQM in bold, among the rows counted on the most tasks", rows=rows,
-              envs=columns, cells=cells_out),
+              envs=columns, cells=cells_out, section="aggregate"),
         Table(title=f"Probability of improvement ({where})",
               note="P(X > Y) of row X over column Y: the mean over the tasks both ran of the probability that a "
                    "random seed of X scores above a random seed of Y (ties count 1/2; the Mann-Whitney U over n m), on the "
                    "normalised scores, [95 % percentile interval] from a stratified bootstrap resampling each row's "
                    f"seeds within each task ({agg.n_resamples} resamples); P(X > Y) + P(Y > X) = 1; "
                    "(N tasks) where fewer tasks than the rows ran are shared",
-              rows=rows, envs=labels, cells=improvement),
+              rows=rows, envs=labels, cells=improvement, section="improvement"),
     ]
 
 
@@ -411,22 +441,53 @@ def _seconds(seconds: float) -> str:
 # -- formats -------------------------------------------------------------------------------------------------------
 
 
-def render(cells: Sequence[CellSummary], fmt: str, *, against_paper: bool = False) -> str:
-    """All tables of `cells` in format `fmt` (one of FORMATS); with `against_paper` (markdown or LaTeX) only the
-    comparison with the paper's Table 1 (`paper_comparison`)."""
+def render(cells: Sequence[CellSummary], fmt: str, *, against_paper: bool = False, section: str | None = None) -> str:
+    """All tables of `cells` in format `fmt` (one of FORMATS), the paper's Table 1 layout ('returns') of every
+    (profile, backend) group first, then each group's other tables; with `section` (a key of SECTIONS) only that
+    part, in any format; with `against_paper` (markdown or LaTeX) only the comparison with the paper's Table 1
+    (`paper_comparison`)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown table format {fmt!r}; valid formats: {', '.join(FORMATS)}")
+    if section is not None and section not in SECTIONS:
+        raise ValueError(f"unknown section {section!r}; valid sections: {', '.join(SECTIONS)}")
     if not cells:
         raise ValueError("no finished runs to tabulate")
     if against_paper and fmt not in ("markdown", "latex"):
         raise ValueError(f"the comparison with the paper is a markdown or latex table, not {fmt}")
+    if against_paper and section is not None:
+        raise ValueError("--against-paper is a comparison of its own; give it or --section, not both")
     if fmt == "csv":
-        return render_csv(cells)
+        return render_csv(cells, section=section)
     if fmt == "json":
-        return render_json(cells)
+        return render_json(cells, section=section)
     render_one = render_markdown if fmt == "markdown" else render_latex
-    tables = paper_comparison if against_paper else build_tables
-    return "\n".join(render_one(t) for group in group_cells(cells).values() for t in tables(group))
+    if against_paper:
+        return "\n".join(render_one(t) for group in group_cells(cells).values() for t in paper_comparison(group))
+    tables = [t for group in group_cells(cells).values() for t in build_tables(group)]
+    if section is not None:
+        tables = [t for t in tables if t.section == section]
+        if not tables:
+            raise ValueError(f"these runs give no {section!r} table ({SECTIONS[section]})")
+    else:  # the headline first, before the other tables scroll it away
+        tables = [t for t in tables if t.section == "returns"] + [t for t in tables if t.section != "returns"]
+    return "\n".join(render_one(t) for t in tables)
+
+
+def _in_section(column: str, section: str) -> bool:
+    return any(column.startswith(name) if name.endswith("_") else column == name for name in _SECTION_COLUMNS[section])
+
+
+def _section_records(rows: list[dict], section: str) -> list[dict]:
+    """`rows` cut to the key columns and `section`'s columns; a row with none of them measured is left out (the
+    oracle in the aggregate, a model without the diagnostic)."""
+    out = []
+    for row in rows:
+        values = {k: v for k, v in row.items() if _in_section(k, section)}
+        if any(v is not None for v in values.values()):
+            out.append({**{k: row[k] for k in _KEY_COLUMNS if k in row}, **values})
+    if not out:
+        raise ValueError(f"these runs give no {section!r} table ({SECTIONS[section]})")
+    return out
 
 
 def render_markdown(table: Table) -> str:
@@ -512,12 +573,15 @@ def _finite_or_none(value):
     return value
 
 
-def render_csv(cells: Sequence[CellSummary]) -> str:
+def render_csv(cells: Sequence[CellSummary], *, section: str | None = None) -> str:
     """`records` as CSV, one line per cell; the aggregate over tasks of the cell's row (`_aggregate_columns`) in
-    columns after the cell's own (empty for the oracle and for a group of one task)."""
+    columns after the cell's own (empty for the oracle and for a group of one task). With `section`, the key
+    columns and that section's (`_section_records`)."""
     extra = _aggregate_columns(cells)
     rows = [{**row, **extra.get((row["profile"], row["backend"], row["task"], row["model"], row["variant"]), {})}
             for row in records(cells)]
+    if section is not None:
+        rows = _section_records(rows, section)
     columns = list(dict.fromkeys(k for row in rows for k in row))
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
@@ -531,8 +595,20 @@ def _csv_value(value):
     return repr(value) if isinstance(value, float) else value
 
 
-def render_json(cells: Sequence[CellSummary]) -> str:
+def render_json(cells: Sequence[CellSummary], *, section: str | None = None) -> str:
     """The statistic, `cells` (`records`), and `aggregate` (`aggregate_records`, one entry per group of at least two
-    tasks)."""
-    return json.dumps({"statistic": STATISTIC, "cells": records(cells), "aggregate": aggregate_records(cells)},
-                      indent=2) + "\n"
+    tasks). With `section`: {"section": NAME, "cells": the records cut to it (`_section_records`)}, the statistic
+    beside the returns; for 'aggregate' and 'improvement', {"section": NAME, "aggregate": the records with their
+    `rows` or their `improvement` alone}."""
+    if section is None:
+        out = {"statistic": STATISTIC, "cells": records(cells), "aggregate": aggregate_records(cells)}
+    elif section in ("aggregate", "improvement"):
+        drop = "improvement" if section == "aggregate" else "rows"
+        groups = [{k: v for k, v in record.items() if k != drop} for record in aggregate_records(cells)]
+        if not groups:
+            raise ValueError(f"these runs give no {section!r} table ({SECTIONS[section]})")
+        out = {"section": section, "aggregate": groups}
+    else:
+        out = {"section": section, **({"statistic": STATISTIC} if section == "returns" else {}),
+               "cells": _section_records(records(cells), section)}
+    return json.dumps(out, indent=2) + "\n"

@@ -8,14 +8,19 @@ from pathlib import Path
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS
 
-HELP = "print the results tables (paper's Table 1 layout) from a results store, opened read-only"
+HELP = ("print the results tables from a results store, opened read-only: the paper's Table 1 layout first, then "
+        "seed statistics, sample efficiency, robustness, compute, diagnostics and the aggregate over tasks")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from mbrl_mujoco.viz.tables import FORMATS
+    from mbrl_mujoco.viz.tables import FORMATS, SECTIONS
 
     parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
     parser.add_argument("--format", default="markdown", choices=FORMATS, help="output format (default: markdown)")
+    parser.add_argument("--section", default=None, choices=SECTIONS, metavar="NAME",
+                        help="print only this part, in any format (default: all of them, the paper's Table 1 layout "
+                             "first): " + "; ".join(f"{name}: {what}" for name, what in SECTIONS.items())
+                             .replace("%", "%%"))  # argparse formats help with %
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all, one section each)")
     parser.add_argument("--backend", default="all", help="only runs of this backend (default: all, one section each)")
     parser.add_argument("--against-paper", action="store_true",
@@ -37,7 +42,7 @@ def main(args: argparse.Namespace) -> int:
             cells = summarize(store, profile=profile, backend=backend)
             if not cells:
                 raise StoreError(no_finished_runs(store, profile, backend))
-        text = render(cells, args.format, against_paper=args.against_paper)
+        text = render(cells, args.format, against_paper=args.against_paper, section=args.section)
     except (StoreError, ValueError) as err:
         print(f"mbrl-mujoco table: error: {err}", file=sys.stderr)
         return 2
