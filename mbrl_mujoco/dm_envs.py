@@ -6,11 +6,19 @@ import collections
 
 import numpy as np
 import torch
-from dm_control import mujoco
-from dm_control.rl import control
-from dm_env import specs
 
-from mbrl_mujoco.tasks import Task, get_task
+from mbrl_mujoco import rendering
+
+# dm_control picks its OpenGL backend once, when imported, trying GLFW first: on a machine without a display that
+# prints GLFW errors. Chosen here first, it renders offscreen there (EGL, OSMesa), or raises RuntimeError when asked
+# to render where no backend works.
+rendering.choose_backend()
+
+from dm_control import mujoco  # noqa: E402
+from dm_control.rl import control  # noqa: E402
+from dm_env import specs  # noqa: E402
+
+from mbrl_mujoco.tasks import Task, get_task  # noqa: E402
 
 OBSERVATIONS = control.FLAT_OBSERVATION_KEY
 """The one entry of the observation dict, `'observations'`: the task's observation, laid out as `task.obs_names`."""

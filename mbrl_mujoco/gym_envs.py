@@ -10,6 +10,7 @@ import torch
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.spaces import Box
 
+from mbrl_mujoco import rendering
 from mbrl_mujoco.tasks import TASK_NAMES, Task, get_task, task_class, task_variants
 
 _RENDER_MODES = ["human", "rgb_array", "depth_array", "rgbd_tuple"]
@@ -27,6 +28,10 @@ class TaskEnv(MujocoEnv):
 
     `task_options` pick the task's variant (`variant='paper'`) and go to its constructor (e.g. the hopper's height
     mode).
+
+    Rendering works on a machine without a display too: an instance's `metadata["render_modes"]` are the modes
+    that can work here (no 'human' without a display), the offscreen ones render through EGL or OSMesa
+    (`mbrl_mujoco.rendering`), and a mode that cannot work is a RuntimeError saying why, never an abort.
     """
 
     metadata = {"render_modes": _RENDER_MODES}
@@ -40,9 +45,12 @@ class TaskEnv(MujocoEnv):
         height: int = 480,
         **task_options,
     ):
+        rendering.check_render_mode(render_mode)
         self.task = get_task(task, **task_options) if isinstance(task, str) else task
-        # MujocoEnv checks render_fps against its dt, so it is set per instance before MujocoEnv.__init__.
-        self.metadata = {"render_modes": _RENDER_MODES, "render_fps": int(np.round(1.0 / self.task.dt))}
+        # MujocoEnv checks render_fps against its dt, so it is set per instance before MujocoEnv.__init__; the
+        # render modes are those this machine can serve (gymnasium's check_env tries each one).
+        self.metadata = {"render_modes": rendering.available_modes(tuple(_RENDER_MODES)),
+                         "render_fps": int(np.round(1.0 / self.task.dt))}
         super().__init__(
             str(self.task.xml_path),
             self.task.frame_skip,

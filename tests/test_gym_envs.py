@@ -31,7 +31,7 @@ def test_check_env(name):
     with warnings.catch_warnings():
         # gymnasium's advice on unbounded observation boxes and unnormalised action boxes: ours are the tasks' own.
         warnings.filterwarnings("ignore", message=".*(infinity|symmetric and normalized).*")
-        check_env(env.unwrapped, skip_render_check=True)  # rendering is skipped: the test machines have no display
+        check_env(env.unwrapped, skip_render_check=True)  # rendering: tests/test_rendering.py, without a display
 
 
 def test_registration_is_idempotent(name):
