@@ -28,8 +28,9 @@ class Ridge(DynamicsModel):
         gram = x.mT @ x + self.penalty * torch.eye(x.shape[-1], dtype=x.dtype, device=x.device)
         self.weights = torch.linalg.solve(gram, x.mT @ targets)
         loss = ((x @ self.weights - targets) ** 2).mean(dim=(1, 2)).cpu().numpy()
-        # No held-out rows: the validation loss is the training loss (NaN would say "not measured").
-        return FitReport(epochs=np.ones(self.n_seeds, dtype=int), train_loss=loss, val_loss=loss)
+        # No rows are held out, so there is no validation loss: NaN is "not measured" (the FitReport contract).
+        return FitReport(epochs=np.ones(self.n_seeds, dtype=int), train_loss=loss,
+                         val_loss=np.full(self.n_seeds, np.nan))
 
     def predict(self, inputs: torch.Tensor, *, variance: bool = True) -> Prediction:
         """The predicted change `(S × B × out_dim)` for `inputs (S × B × in_dim)`."""
