@@ -333,6 +333,9 @@ def test_the_section_names_are_in_the_help(capsys):
         cli_main(["table", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert all(f"{name}: " in text for name in SECTIONS)
+    from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION
+
+    assert f"{round(SAMPLE_EFFICIENCY_FRACTION * 100)} %" in SECTIONS["sample-efficiency"]
 
 
 @pytest.mark.parametrize("fmt", ["markdown", "latex"])

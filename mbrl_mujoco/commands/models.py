@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-
 from typing import TYPE_CHECKING
 
 from mbrl_mujoco.config import PROFILES, config_to_dict, override_keys

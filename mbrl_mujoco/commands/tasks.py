@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
 from mbrl_mujoco.commands import markdown_table
 from mbrl_mujoco.config import PROFILES
-from typing import TYPE_CHECKING
-
 from mbrl_mujoco.tasks import get_task, task_names
 
 if TYPE_CHECKING:
