@@ -330,6 +330,9 @@ def test_the_platform_of_each_cell_is_shown_and_carried(tmp_path):
         store.add_episode(run, SEEDS, EpisodeEvent(0, np.array([-1.0, -2.0, -3.0])), wall_s=1.0)
         store.finish_run(run)
     assert "Platform" not in table(store_path_without, "markdown")
+    assert table(path, "markdown", "--section", "platform").startswith("### Platform")
+    assert [r["platforms"] for r in json.loads(table(path, "json", "--section", "platform"))["cells"]] == [
+        [describe(here)], [describe(other)]]
 
 
 def add_paper_group(path):

@@ -4,6 +4,7 @@ diagnostics must give, in the table's markdown and JSON."""
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 
@@ -80,6 +81,19 @@ def test_an_error_that_ranks_as_the_return_does_correlates_fully(tmp_path):
     rows = json.loads(records.getvalue())["diagnostics_against_return"]
     row = next(r for r in rows if (r["model"], r["task"]) == (ALL_MODELS, ALL_TASKS))
     assert (row["diagnostic"], row["n"], row["tasks"]) == ("one_step_mse", 24, 2)
+
+    # The section alone, in every format: its tables, its records, a CSV line per coefficient.
+    def section(fmt: str) -> str:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert cli_main(["table", "--results", str(path), "--section", "diagnostics-vs-return", "--format", fmt]) == 0
+        return out.getvalue()
+
+    assert section("markdown").startswith("### Diagnostics against return: one-step prediction error")
+    assert "\\caption{Diagnostics against return" in section("latex")
+    assert json.loads(section("json"))["diagnostics_against_return"] == rows
+    lines = list(csv.DictReader(io.StringIO(section("csv"))))
+    assert len(lines) == len(rows) and {line["model"] for line in lines} == {ALL_MODELS, "gp", "det_ensemble", "det_nn"}
 
 
 def test_too_few_points_give_no_coefficient(tmp_path):
