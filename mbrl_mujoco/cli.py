@@ -8,10 +8,10 @@ import signal
 import sys
 import threading
 
-from mbrl_mujoco.commands import bench, crosscheck, models, plot, reproduce, run, table, tasks
+from mbrl_mujoco.commands import bench, crosscheck, models, plot, reproduce, run, table, tasks, trust
 
 COMMANDS = {"tasks": tasks, "models": models, "run": run, "bench": bench, "table": table, "plot": plot,
-            "crosscheck": crosscheck, "reproduce": reproduce}
+            "crosscheck": crosscheck, "reproduce": reproduce, "trust": trust}
 """Subcommand -> its module, which has HELP, add_arguments(parser) and main(args) -> int."""
 
 

@@ -79,12 +79,15 @@ class _Collector:
         self.rows.append((event.episode, event.obs, event.action, event.next_obs, before, event.physics))
 
 
-def reference_config(env: str, *, profile: str, seeds: Sequence[int], device: str = "cpu", backend: str = "mujoco"):
-    """The oracle's run of `env` that the data come from: enough episodes for a buffer of planned transitions."""
-    from mbrl_mujoco.profiles import resolve_config
+def reference_config(env: str, *, profile: str, seeds: Sequence[int], device: str = "cpu", backend: str = "mujoco",
+                     overrides: dict[str, str] | None = None):
+    """The oracle's run of `env` that the data come from: enough episodes for a buffer of planned transitions.
+    `overrides` (`--set`) apply where the oracle reads them (the buffer, the planner, the episode length)."""
+    from mbrl_mujoco.profiles import resolve_config, uses_setting
     from mbrl_mujoco.tasks import get_task
 
-    config = resolve_config(env, "oracle", profile=profile, seeds=tuple(seeds), device=device, backend=backend)
+    config = resolve_config(env, "oracle", profile=profile, seeds=tuple(seeds), device=device, backend=backend,
+                            overrides={k: v for k, v in (overrides or {}).items() if uses_setting("oracle", k)})
     steps = config.episode_steps or get_task(env, **config.task_options).horizon
     return replace(config, episodes=math.ceil(config.buffer_size / steps) + 1)
 
@@ -131,12 +134,12 @@ def score_model(model_name: str, env: str, reference: Transitions, held_out: Tra
                 overrides: dict[str, str] | None = None) -> ModelScores:
     """Fit `model_name` along the reference run and score it at each data set (module docstring)."""
     from mbrl_mujoco.loop import ReplayBuffer, build_model
-    from mbrl_mujoco.profiles import resolve_config
+    from mbrl_mujoco.profiles import resolve_config, uses_setting
     from mbrl_mujoco.seeding import seed_streams
     from mbrl_mujoco.tasks import get_task
 
     config = resolve_config(env, model_name, profile=profile, seeds=tuple(seeds), device=device, backend=backend,
-                            overrides=overrides)
+                            overrides={k: v for k, v in (overrides or {}).items() if uses_setting(model_name, k)})
     task = get_task(env, **config.task_options)
     dtype, dev = config.torch_dtype, torch.device(config.device)
     model = build_model(config, task, [s.model for s in seed_streams(config.seeds, dev)])
@@ -213,15 +216,15 @@ def _ranking(model, task, config, held_out: Transitions, episode: int, dtype, de
 
 
 def run_trust_test(env: str, models: Sequence[str], *, profile: str, seeds: Sequence[int], device: str = "cpu",
-                   backend: str = "mujoco", data_dir: Path | None = None) -> tuple[list[ModelScores], dict[str, float]]:
+                   backend: str = "mujoco", data_dir: Path | None = None, overrides: dict[str, str] | None = None
+                   ) -> tuple[list[ModelScores], dict[str, float]]:
     """Every model's scores on the task, and the seconds spent collecting the data ('reference', 'held_out')."""
     timing = {}
-    tic = time.perf_counter()
-    reference = collect(reference_config(env, profile=profile, seeds=seeds, device=device, backend=backend), data_dir)
-    timing["reference"] = time.perf_counter() - tic
-    tic = time.perf_counter()
-    held_out = collect(reference_config(env, profile=profile, seeds=[s + HELD_OUT_OFFSET for s in seeds],
-                                        device=device, backend=backend), data_dir)
-    timing["held_out"] = time.perf_counter() - tic
-    return [score_model(m, env, reference, held_out, profile=profile, seeds=seeds, device=device, backend=backend)
-            for m in models], timing
+    runs = {}
+    for name, run_seeds in (("reference", seeds), ("held_out", [s + HELD_OUT_OFFSET for s in seeds])):
+        tic = time.perf_counter()
+        runs[name] = collect(reference_config(env, profile=profile, seeds=run_seeds, device=device, backend=backend,
+                                              overrides=overrides), data_dir)
+        timing[name] = time.perf_counter() - tic
+    return [score_model(m, env, runs["reference"], runs["held_out"], profile=profile, seeds=seeds, device=device,
+                        backend=backend, overrides=overrides) for m in models], timing

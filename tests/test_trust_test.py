@@ -1,0 +1,124 @@
+"""The fast trust test on a tiny pendulum: its data are the oracle's runs, the true dynamics rank the planner's
+sequences perfectly, the same seeds give the same scores, and the command line reports and refuses as it should."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from mbrl_mujoco.cli import main as cli_main
+from mbrl_mujoco.trust_test import (DATA_SETS, HELD_OUT_OFFSET, SCORES, _ranking, collect, reference_config,
+                                    run_trust_test)
+
+TINY = {"buffer_size": "300", "planner.n_sequences": "40", "planner.horizon": "5", "episode_steps": "100"}
+SEEDS = (0, 1)
+
+
+@pytest.fixture(autouse=True)
+def restore_threads():
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("trust-data")
+    return folder, run_trust_test("pendulum", ["det_nn", "gp"], profile="quick", seeds=SEEDS, data_dir=folder,
+                                  overrides=TINY)
+
+
+def test_the_reference_run_is_the_oracles_with_a_planned_buffer_at_its_end():
+    config = reference_config("pendulum", profile="quick", seeds=SEEDS, overrides=TINY)
+    assert (config.model.name, config.buffer_size, config.episodes) == ("oracle", 300, 4)  # ⌈300 / 100⌉ + 1
+    data = collect(config)
+    assert data.obs.shape == (2, 400, 3) and data.actions.shape == (2, 400, 1)
+    np.testing.assert_array_equal(data.episode, np.repeat(np.arange(4), 100))
+    np.testing.assert_array_equal(data.obs[:, 1:100], data.next_obs[:, :99])  # one trajectory per episode
+    first = data.episode != np.roll(data.episode, 1)
+    assert np.isnan(data.physics[:, first]).all() and np.isfinite(data.physics[:, ~first]).all()
+
+
+def test_every_model_gets_every_score_at_every_data_set(data):
+    folder, (scores, timing) = data
+    assert [m.model for m in scores] == ["det_nn", "gp"] and set(timing) == {"reference", "held_out"}
+    for m in scores:
+        assert list(m.scores) == list(DATA_SETS) and m.fit_s > 0 and m.score_s > 0
+        for data_set in DATA_SETS:
+            assert set(m.scores[data_set]) == set(SCORES)
+            assert all(v.shape == (2,) for v in m.scores[data_set].values())
+            assert np.isfinite(m.scores[data_set]["one_step_mse"]).all()
+            assert (-1 <= m.scores[data_set]["ranking_rho"]).all() and (m.scores[data_set]["ranking_rho"] <= 1).all()
+    [nn, gp] = scores
+    assert np.isnan(nn.scores["late"]["nll"]).all() and np.isfinite(gp.scores["late"]["nll"]).all()
+    assert nn.mean("late", "one_step_mse") < nn.mean("random", "one_step_mse")  # more data, a better fit
+    assert len(list(folder.glob("pendulum-*.npz"))) == 2  # the reference and the held-out runs, kept
+
+
+def test_the_same_seeds_give_the_same_scores_and_the_kept_data_are_the_runs(data):
+    folder, (scores, _) = data
+    again, timing = run_trust_test("pendulum", ["det_nn"], profile="quick", seeds=SEEDS, data_dir=folder,
+                                   overrides=TINY)
+    for data_set in DATA_SETS:
+        for score in SCORES:
+            np.testing.assert_array_equal(again[0].scores[data_set][score], scores[0].scores[data_set][score])
+    fresh = collect(reference_config("pendulum", profile="quick", seeds=[s + HELD_OUT_OFFSET for s in SEEDS],
+                                     overrides=TINY))
+    kept = collect(reference_config("pendulum", profile="quick", seeds=[s + HELD_OUT_OFFSET for s in SEEDS],
+                                    overrides=TINY), folder)
+    for name in ("obs", "actions", "next_obs", "physics", "episode"):
+        np.testing.assert_array_equal(getattr(kept, name), getattr(fresh, name))
+
+
+def test_the_true_dynamics_rank_the_sequences_perfectly():
+    """The criterion against the obvious reference: the oracle scoring the sequences itself."""
+    from mbrl_mujoco.loop import build_model
+    from mbrl_mujoco.profiles import resolve_config
+    from mbrl_mujoco.tasks import get_task
+
+    held_out = collect(reference_config("pendulum", profile="quick", seeds=SEEDS, overrides=TINY))
+    config = resolve_config("pendulum", "oracle", profile="quick", seeds=SEEDS, overrides=TINY)
+    task = get_task("pendulum", **config.task_options)
+    oracle = build_model(config, task, [torch.Generator() for _ in SEEDS])
+    scores = _ranking(oracle, task, config, held_out, 3, torch.float64, torch.device("cpu"))
+    np.testing.assert_allclose(scores["ranking_rho"], 1.0)
+    np.testing.assert_allclose(scores["regret"], 0.0)
+
+
+def test_the_command_reports_each_data_set_and_the_agreement_with_a_store(data, tmp_path, capsys):
+    folder, _ = data
+    from mbrl_mujoco.events import EpisodeEvent
+    from mbrl_mujoco.results import ResultsStore
+
+    store = tmp_path / "closed.db"
+    with ResultsStore(store) as s:
+        for model, mean in (("det_nn", -900.0), ("gp", -300.0)):
+            cell = {"env": "pendulum", "model": model, "backend": "mujoco", "profile": "quick"}
+            run = s.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
+            s.add_episode(run, [0, 1], EpisodeEvent(0, np.array([mean, mean])), wall_s=1.0)
+            s.finish_run(run)
+    argv = ["trust", "--env", "pendulum", "--models", "det_nn,gp", "--seeds", "0,1", "--data", str(folder),
+            *(x for k, v in TINY.items() for x in ("--set", f"{k}={v}")), "--results", str(store)]
+    assert cli_main(argv) == 0
+    out = capsys.readouterr().out
+    assert all(f"### Data set: {d}" in out for d in DATA_SETS) and "### Against the closed loop" in out
+    assert cli_main([*argv, "--format", "json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["closed_loop"] == {"det_nn": -900.0, "gp": -300.0}
+    assert set(report["agreement"]) >= {"one_step_mse", "horizon_mse", "ranking_rho", "regret"}
+    assert "nll" not in report["agreement"]  # one model alone has it
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--env", "pendulum", "--models", "oracle"], "the oracle is the truth the trust test scores against"),
+    (["--env", "nowhere"], "unknown task 'nowhere'"),
+    (["--env", "pendulum", "--models", "det_nn", "--results", "/nonexistent/r.db"], "does not exist"),
+])
+def test_bad_requests_are_clear_errors(capsys, argv, message):
+    assert cli_main(["trust", *argv]) == 2
+    assert message in capsys.readouterr().err
