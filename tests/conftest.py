@@ -15,6 +15,15 @@ def one_thread():
 
 
 @pytest.fixture
+def restore_threads():
+    """For a test whose command sets torch's threads in this process (`--threads`, an inline rerun): the suite's
+    one thread again after it."""
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture
 def second_fit_diverges(monkeypatch):
     """Make every model the loop builds raise ModelDiverged on its second fit (the first, after the random
     episode, succeeds). Yields the message the error carries."""

@@ -28,11 +28,7 @@ SMALL = ["--profile", "quick", "--episodes", "2", "--n-seeds", "2", "--set", "pl
          "--set", "planner.horizon=4", "--no-progress", "--threads", "1"]
 
 
-@pytest.fixture(autouse=True)
-def restore_threads():
-    before = torch.get_num_threads()
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("restore_threads")
 
 
 def run(argv, capsys):

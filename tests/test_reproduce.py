@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.reproduce import ALPHA, Comparison
@@ -21,11 +20,7 @@ TINY = ["--profile", "quick", "--n-seeds", "3", "--set", "episodes=3", "--set", 
         "--set", "planner.horizon=4", "--workers", "0", "--threads", "1", "--device", "cpu"]
 
 
-@pytest.fixture(autouse=True)
-def restore_threads():
-    before = torch.get_num_threads()
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("restore_threads")
 
 
 @pytest.fixture(scope="module")

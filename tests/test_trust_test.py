@@ -19,11 +19,7 @@ TINY = {"buffer_size": "300", "planner.n_sequences": "40", "planner.horizon": "5
 SEEDS = (0, 1)
 
 
-@pytest.fixture(autouse=True)
-def restore_threads():
-    before = torch.get_num_threads()
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("restore_threads")
 
 
 @pytest.fixture(scope="module")
