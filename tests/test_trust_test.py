@@ -106,8 +106,12 @@ def test_the_command_reports_each_data_set_and_the_agreement_with_a_store(data, 
     assert cli_main([*argv, "--format", "json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["closed_loop"] == {"det_nn": -900.0, "gp": -300.0}
-    assert set(report["agreement"]) >= {"one_step_mse", "horizon_mse", "ranking_rho", "regret"}
-    assert "nll" not in report["agreement"]  # one model alone has it
+    assert set(report["agreement"]) == set(DATA_SETS)
+    late = report["agreement"]["late"]
+    assert set(late) >= {"one_step_mse", "horizon_mse", "ranking_rho", "regret"}
+    assert "nll" not in late  # one model alone has it
+    for score, a in late.items():  # two models: τ is ±1, and +1 exactly when the score picks the closed loop's best
+        assert a["models"] == 2 and abs(a["kendall_tau"]) == 1 and (a["kendall_tau"] == 1) == a["picks_the_best"]
 
 
 @pytest.mark.parametrize("argv, message", [

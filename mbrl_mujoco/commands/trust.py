@@ -110,7 +110,8 @@ def render(scores, timing: dict[str, float], closed_loop: dict[str, float] | Non
             "timing_s": timing,
             "models": [{"model": m.model, "fit_s": m.fit_s, "score_s": m.score_s,
                         "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS}} for m in scores],
-            **({"closed_loop": closed_loop, "agreement": agreement(scores, closed_loop)} if closed_loop else {}),
+            **({"closed_loop": closed_loop, "agreement": {d: agreement(scores, closed_loop, d) for d in DATA_SETS}}
+               if closed_loop else {}),
         }, indent=2)
     from mbrl_mujoco.viz.tables import model_label
 
@@ -122,14 +123,27 @@ def render(scores, timing: dict[str, float], closed_loop: dict[str, float] | Non
                                   f"{m.fit_s:.1f}", f"{m.score_s:.1f}"] for m in scores])
         lines.append("")
     if closed_loop:
-        lines += ["### Against the closed loop (data set: late)", ""]
-        lines += markdown_table(["score", "Kendall τ with the closed-loop ranking", "picks", "the closed loop's best?"],
-                                [[LABELS[k], f"{a['kendall_tau']:.2f} ({a['models']} models)", model_label(a["picks"]),
-                                  "yes" if a["picks_the_best"] else "no"] for k, a in agreement(scores, closed_loop).items()])
+        best = max(closed_loop, key=closed_loop.get)
+        lines += [f"### Against the closed loop (best there: {model_label(best)})", "",
+                  "_Kendall's τ between the models' ranking by the score and by their closed-loop mean return, and the "
+                  "model the score puts first (✓ where it is the closed loop's best of the models that have the "
+                  "score)_", ""]
+        by_set = {d: agreement(scores, closed_loop, d) for d in DATA_SETS}
+        lines += markdown_table(["score", *DATA_SETS],
+                                [[LABELS[k], *(_agreement(by_set[d].get(k)) for d in DATA_SETS)]
+                                 for k in dict.fromkeys(k for d in DATA_SETS for k in by_set[d])])
         lines.append("")
     lines.append(f"trust: {len(scores)} models in {timing['total']:.0f} s (reference run {timing['reference']:.0f} s, "
                  f"held-out run {timing['held_out']:.0f} s, fitting and scoring {timing['total'] - timing['reference'] - timing['held_out']:.0f} s)")
     return "\n".join(lines)
+
+
+def _agreement(a: dict | None) -> str:
+    from mbrl_mujoco.viz.tables import model_label
+
+    if a is None:
+        return "–"
+    return f"τ {a['kendall_tau']:.2f}, {model_label(a['picks'])} {'✓' if a['picks_the_best'] else '✗'}"
 
 
 def _number(x: float) -> str:
