@@ -57,7 +57,8 @@ class EpisodeEvent:
     `returns (S,)` the sum of the paper's rewards; `diagnostics` name → `(S,)` (the model's prediction errors on this
     episode before training on it; NaN where not defined); `timing` name → seconds spent in planning, training and
     simulation during this episode (shared by the seeds, which run in lockstep). `replayed`: an episode of an
-    earlier run reported again from its checkpoint (with its original timing), not one just run.
+    earlier run reported again from its checkpoint (with its original timing), not one just run. `checkpoint`:
+    (name, episodes, SHA-256) of the checkpoint saved after this episode, which a store records with it.
     """
 
     episode: int
@@ -65,6 +66,7 @@ class EpisodeEvent:
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
     replayed: bool = False
+    checkpoint: tuple[str, int, str] | None = None
 
 
 class Observer(Protocol):

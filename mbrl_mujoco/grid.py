@@ -178,28 +178,38 @@ def default_runner(config: Any, observers: list) -> None:
 @dataclass(frozen=True)
 class CheckpointedRunner:
     """The real cell runner with a checkpoint per run in `folder` (bench: beside the store), so that a cell that a
-    killed bench left half done goes on after its last finished episode (`loop.Checkpoint`). The file is named by
-    the configuration's hash, and resumes only under the same code revision."""
+    killed bench left half done goes on after its last finished episode (`loop.Checkpoint`). The files are named by
+    the configuration's hash, and resume only under the same code revision and only as `records` (the store's
+    `checkpoint_records`, read as the grid starts) has them: the episodes and SHA-256 stored with the episode
+    each was saved after. A checkpoint the store does not vouch for is set aside, and its cell starts over."""
 
     folder: Path
+    records: dict[str, tuple[int, str]] = field(default_factory=dict)
 
     def __call__(self, config: Any, observers: list) -> None:
         from mbrl_mujoco.loop import run_cell
 
-        run_cell(config, observers, self.checkpoint(config))
+        checkpoint = self.checkpoint(config)
+        old = self.folder / f"{checkpoint.name}.pkl"
+        if old.exists():  # an earlier release's pickle: never read, since unpickling it could run any code
+            checkpoint.set_aside(old, "it is a pickle of an earlier release, which is never read (it could run code)")
+        run_cell(config, observers, checkpoint)
 
     def checkpoint(self, config: Any):
         """The `loop.Checkpoint` of the run of `config`."""
         from mbrl_mujoco.config import config_to_dict
-        from mbrl_mujoco.loop import Checkpoint
+        from mbrl_mujoco.loop import Checkpoint, CheckpointRecord
         from mbrl_mujoco.results import git_revision, hash_config
 
         digest = hash_config(config_to_dict(config))
-        return Checkpoint(self.folder / f"{digest}.pkl", f"{digest}@{git_revision()}")
+        record = self.records.get(digest)
+        return Checkpoint(self.folder / digest, f"{digest}@{git_revision()}",
+                          record=None if record is None else CheckpointRecord(*record), checked=True)
 
     def resumes_at(self, config: Any) -> int:
-        """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one."""
-        state = self.checkpoint(config).load()
+        """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one (or
+        with one that fails a check, which the cell itself will then set aside)."""
+        state = self.checkpoint(config).load(set_aside=False)
         return 0 if state is None else state["episodes"]
 
 

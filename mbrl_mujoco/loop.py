@@ -7,8 +7,9 @@ at every step planning by random shooting or, with probability ε, exploring; th
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
-import pickle
 import sys
 import time
 from collections import defaultdict
@@ -58,6 +59,20 @@ class ReplayBuffer:
             store[:, slots] = new[:, t - keep :].to(store)
         self._next = (self._next + t) % self.capacity
         self._size = min(self._size + t, self.capacity)
+
+    def state_dict(self) -> dict:
+        return {"obs": self.obs, "actions": self.actions, "next_obs": self.next_obs, "next": self._next,
+                "size": self._size}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict`'s state into a buffer of the same shape; ValueError naming what does not fit."""
+        from mbrl_mujoco.models.base import check_fits
+
+        check_fits(state, self.state_dict(), "buffer")
+        if not (0 <= state["next"] < self.capacity and 0 <= state["size"] <= self.capacity):
+            raise ValueError(f"buffer.next and buffer.size should lie in [0, {self.capacity}]")
+        self.obs, self.actions, self.next_obs = (state[k].to(self.obs.device) for k in ("obs", "actions", "next_obs"))
+        self._next, self._size = state["next"], state["size"]
 
     def transitions(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(obs, actions, next_obs), each `(S × len × dim)`, oldest first."""
@@ -191,52 +206,214 @@ def build_model(config: RunConfig, task: Task, generators: Sequence[torch.Genera
     )
 
 
+CHECKPOINT_FORMAT = 1
+"""The layout of a checkpoint's dictionary (`_loop_state`); a file of another is set aside."""
+
+
+@dataclass(frozen=True)
+class CheckpointRecord:
+    """What the results store records of a checkpoint, in the transaction that stores its last episode: the
+    episodes it holds and the SHA-256 of its bytes."""
+
+    episodes: int
+    sha256: str
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: unrecorded, not the recorded bytes, unreadable, or not of this cell."""
+
+
 @dataclass(frozen=True)
 class Checkpoint:
     """Where a cell's loop state goes after every episode, so that a cell stopped mid-way (a killed bench, the end
     of a session) goes on after its last finished episode, with the numbers it would have had.
 
-    The state is one pickle of the model (its optimiser and scalers), planner, explorer, replay buffer, every
-    seed's random streams and the episodes so far; the simulator is not in it, as every episode resets it.
-    `key` says which run it belongs to (bench: the configuration's hash and the code's revision): a file with
-    another key is ignored, and so is one that cannot be read, with a warning; the run then starts over.
+    A checkpoint is `torch.save` of tensors and plain values only (`_loop_state`: the model's `state_dict` with its
+    optimiser and scalers, the replay buffer, every seed's random streams and the episodes so far), read back with
+    `torch.load(weights_only=True)`, which builds no object of any other kind and so executes nothing. The planner
+    keeps nothing from one episode to the next (`reset`), and its and the explorer's random streams are the seeds'.
+    The simulator is not in it, as every episode resets it. A resumed run rebuilds every component from its
+    configuration and loads the state into it, so a state that does not fit (other shapes, counts, types) is
+    refused.
+
+    Files are `<path>.<episodes>.pt`; the one before the newest is kept until the next is written, so that a run
+    stopped between writing a checkpoint and storing its episode still has the one the store recorded. `key` says
+    which run a file belongs to (bench: the configuration's hash and the code's revision). With `checked` (bench),
+    only the file that `record` names (the store's `CheckpointRecord`) with exactly the recorded bytes is read;
+    without it (`run_cell` alone, no store) the newest file that reads as a checkpoint of this key. A file that
+    fails any check is set aside (renamed `….set-aside`) with a warning naming it, and the run starts over.
     """
 
     path: Path
     key: str
+    record: CheckpointRecord | None = None
+    checked: bool = False
 
-    def load(self) -> dict | None:
-        """The state saved last, or None when there is none for this key."""
-        if not self.path.exists():
-            return None
-        try:
-            with open(self.path, "rb") as f:
-                state = pickle.load(f)
-        except Exception as err:  # noqa: BLE001  a damaged file costs the episodes it held, nothing more
-            print(f"checkpoint {self.path} cannot be read ({type(err).__name__}: {err}); the run starts over",
-                  file=sys.stderr)
-            return None
-        return state if isinstance(state, dict) and state.get("key") == self.key else None
+    @property
+    def name(self) -> str:
+        return self.path.name
 
-    def save(self, state: dict) -> bool:
-        """Write `state` (with the key), replacing the last one only once the new one is whole on disk; False, with
-        a warning, when it cannot be pickled (a plugin's model holding, say, an open handle): the run goes on
-        without checkpoints."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        part = self.path.with_name(self.path.name + ".part")
+    def file(self, episodes: int) -> Path:
+        return self.path.with_name(f"{self.path.name}.{episodes}.pt")
+
+    def files(self) -> dict[int, Path]:
+        """The checkpoint files of this run on disk, by the episodes their names say they hold."""
+        found = {}
+        for file in self.path.parent.glob(f"{self.path.name}.*.pt"):
+            count = file.name[len(self.path.name) + 1 : -3]
+            if count.isdigit():
+                found[int(count)] = file
+        return found
+
+    def load(self, *, set_aside: bool = True) -> dict | None:
+        """The state to resume from, checked as the class says, or None (none, or one that failed a check: set
+        aside with a warning unless `set_aside` is False, for a look that must change nothing)."""
+        files = self.files()
+        if self.checked:
+            if self.record is None:
+                if set_aside:
+                    for file in files.values():
+                        self.set_aside(file, "the results store records no checkpoint of this run")
+                return None
+            wanted = self.file(self.record.episodes)
+            if set_aside:  # the one before the recorded one, or one whose episode was never stored: superseded
+                for file in files.values():
+                    if file != wanted:
+                        file.unlink(missing_ok=True)
+            if not wanted.exists():
+                return None  # (a finished run removed it; the record stays, naming bytes nobody has)
+            candidates = [wanted]
+        else:
+            candidates = [files[k] for k in sorted(files, reverse=True)]
+        for file in candidates:
+            try:
+                return self._read(file)
+            except CheckpointError as err:
+                if set_aside:
+                    self.set_aside(file, str(err))
+        return None
+
+    def _read(self, file: Path) -> dict:
         try:
-            with open(part, "wb") as f:
-                pickle.dump({**state, "key": self.key}, f, protocol=pickle.HIGHEST_PROTOCOL)
-        except (pickle.PicklingError, TypeError, AttributeError) as err:
+            data = file.read_bytes()
+        except OSError as err:
+            raise CheckpointError(f"it cannot be read ({err.strerror or err})") from None
+        return self.parse(data, file)
+
+    def parse(self, data: bytes, file: Path) -> dict:
+        """The state in `data`, the bytes of `file`, once every check of the class passes; CheckpointError if not."""
+        if self.checked and hashlib.sha256(data).hexdigest() != self.record.sha256:
+            raise CheckpointError("its bytes are not those the results store recorded (damaged or changed)")
+        try:
+            state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+        except Exception as err:  # noqa: BLE001  torch raises many kinds on a file it cannot read safely
+            reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise CheckpointError(f"it is not a checkpoint of tensors and plain values ({reason[:200]})") from None
+        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"it is not a checkpoint of format {CHECKPOINT_FORMAT}")
+        if state.get("key") != self.key:
+            raise CheckpointError("it belongs to another configuration or code revision")
+        episodes = state.get("episodes")
+        expected = self.record.episodes if self.checked else int(file.name[len(self.path.name) + 1 : -3])
+        if type(episodes) is not int or episodes != expected:
+            raise CheckpointError(f"it says it holds {episodes!r} episodes, its record {expected}")
+        return state
+
+    def set_aside(self, file: Path, reason: str) -> None:
+        """Rename `file` out of the way (kept for a look, never read again), with a warning naming it."""
+        aside = file.with_name(file.name + ".set-aside")
+        try:
+            os.replace(file, aside)
+            where = f"set aside as {aside.name}"
+        except OSError as err:
+            where = f"left in place ({err.strerror or err})"
+        print(f"checkpoint {file} is not used: {reason}; {where}, and the run starts over", file=sys.stderr)
+
+    def save(self, state: dict) -> CheckpointRecord:
+        """Write `state` (with the key and format) as the checkpoint of `state['episodes']` episodes, once whole on
+        disk, then remove the ones before the previous; its record for the store. An OSError (a full disk) leaves
+        no partial file behind and the earlier checkpoints as they were."""
+        episodes = int(state["episodes"])
+        buffer = io.BytesIO()
+        torch.save({**state, "format": CHECKPOINT_FORMAT, "key": self.key}, buffer)
+        data = buffer.getvalue()
+        target = self.file(episodes)
+        part = target.with_name(target.name + ".part")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            _write_file(part, data)
+            os.replace(part, target)
+        except OSError:
             part.unlink(missing_ok=True)
-            print(f"checkpoint {self.path}: the loop's state cannot be pickled ({err}); this run keeps none",
-                  file=sys.stderr)
-            return False
-        os.replace(part, self.path)
-        return True
+            raise
+        for count, file in self.files().items():
+            if count < episodes - 1 or count > episodes:
+                file.unlink(missing_ok=True)
+        return CheckpointRecord(episodes, hashlib.sha256(data).hexdigest())
 
     def remove(self) -> None:
-        self.path.unlink(missing_ok=True)
+        for file in self.files().values():
+            file.unlink(missing_ok=True)
+
+
+def _write_file(path: Path, data: bytes) -> None:
+    """Write `data` to `path` and flush it to the disk (a checkpoint must be whole before it replaces the last)."""
+    with open(path, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _loop_state(episodes: int, streams, model: DynamicsModel, buffer: ReplayBuffer, result: CellResult) -> dict:
+    """Everything a resumed run needs, as tensors and plain values (see `Checkpoint`)."""
+    return {
+        "episodes": episodes,
+        "streams": [{"reset": s.reset.bit_generator.state, "coin": s.coin.bit_generator.state,
+                     "candidates": s.candidates.get_state(), "planner": s.planner.get_state(),
+                     "model": s.model.get_state()} for s in streams],
+        "model": model.state_dict(),
+        "buffer": buffer.state_dict(),
+        "result": {"returns": torch.from_numpy(result.returns[:episodes].copy()),
+                   "diagnostics": [{k: torch.from_numpy(np.asarray(v, dtype=np.float64)) for k, v in d.items()}
+                                   for d in result.diagnostics[:episodes]],
+                   "timing": [dict(t) for t in result.timing[:episodes]]},
+    }
+
+
+def _restore(state: dict, config: RunConfig, streams, model: DynamicsModel, buffer: ReplayBuffer,
+             result: CellResult) -> int:
+    """Load `state` into the freshly built components; the episodes it holds. ValueError (or what torch and numpy
+    raise on a state of the wrong form) when it does not fit this cell."""
+    episodes = state["episodes"]
+    if not 0 < episodes < config.episodes:
+        raise ValueError(f"it holds {episodes} episodes of a run of {config.episodes}")
+    saved_streams, saved = state["streams"], state["result"]
+    if not isinstance(saved_streams, list) or len(saved_streams) != len(streams):
+        raise ValueError(f"it holds random streams for {len(saved_streams)} seeds, the cell has {len(streams)}")
+    n_seeds = len(streams)
+    returns = saved["returns"]
+    if (not isinstance(returns, torch.Tensor) or returns.dtype != torch.float64
+            or tuple(returns.shape) != (episodes, n_seeds)):
+        raise ValueError(f"its returns are not {episodes} × {n_seeds} float64")
+    if len(saved["diagnostics"]) != episodes or len(saved["timing"]) != episodes:
+        raise ValueError(f"its diagnostics and timings are not of {episodes} episodes")
+    diagnostics = []
+    for d in saved["diagnostics"]:
+        if not all(isinstance(v, torch.Tensor) and tuple(v.shape) == (n_seeds,) for v in d.values()):
+            raise ValueError("its diagnostics are not one value per seed")
+        diagnostics.append({k: v.numpy().copy() for k, v in d.items()})
+    timing = [{str(k): float(v) for k, v in t.items()} for t in saved["timing"]]
+    for stream, saved_stream in zip(streams, saved_streams):
+        stream.reset.bit_generator.state = saved_stream["reset"]
+        stream.coin.bit_generator.state = saved_stream["coin"]
+        for name in ("candidates", "planner", "model"):
+            getattr(stream, name).set_state(saved_stream[name])
+    model.load_state_dict(state["model"])
+    buffer.load_state_dict(state["buffer"])
+    result.returns[:episodes] = returns.numpy()
+    result.diagnostics[:] = diagnostics
+    result.timing[:] = timing
+    return episodes
 
 
 def run_cell(config: RunConfig, observers: Sequence[Observer] = (), checkpoint: Checkpoint | None = None) -> CellResult:
@@ -275,21 +452,34 @@ def _run(config: RunConfig, observers: Sequence[Observer], checkpoint: Checkpoin
 def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim,
               checkpoint: Checkpoint | None = None) -> CellResult:
     device, dtype = torch.device(config.device), config.torch_dtype
-    streams = seed_streams(config.seeds, device)
-    n_seeds = len(streams)
     horizon = task.horizon if config.episode_steps is None else config.episode_steps
-    model = build_model(config, task, [s.model for s in streams])
-    planner = planner_class(config.planner.name)(task, model, config.planner, [s.planner for s in streams])
-    explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
-    buffer = ReplayBuffer(n_seeds, config.buffer_size, task.obs_dim, task.act_dim, device=device)
     step_observers = [o for o in observers if getattr(o, "wants_steps", False)]
-    result = CellResult(seeds=config.seeds, returns=np.zeros((config.episodes, n_seeds)))
+
+    def build():
+        streams = seed_streams(config.seeds, device)
+        n_seeds = len(streams)
+        model = build_model(config, task, [s.model for s in streams])
+        planner = planner_class(config.planner.name)(task, model, config.planner, [s.planner for s in streams])
+        explorer = Explorer(task, model, config.planner, [s.coin for s in streams], [s.candidates for s in streams])
+        buffer = ReplayBuffer(n_seeds, config.buffer_size, task.obs_dim, task.act_dim, device=device)
+        result = CellResult(seeds=config.seeds, returns=np.zeros((config.episodes, n_seeds)))
+        return streams, model, planner, explorer, buffer, result
+
+    streams, model, planner, explorer, buffer, result = build()
+    n_seeds = len(streams)
+    if checkpoint is not None and model.state_attributes is None:
+        print(f"{type(model).__name__} does not declare its state (DynamicsModel.state_attributes, state_dict); "
+              "this run keeps no checkpoint", file=sys.stderr)
+        checkpoint = None
     first = 0
     saved = checkpoint.load() if checkpoint is not None else None
     if saved is not None:
-        first = saved["episodes"]
-        streams, model, planner, explorer, buffer, result = (
-            saved[k] for k in ("streams", "model", "planner", "explorer", "buffer", "result"))
+        try:
+            first = _restore(saved, config, streams, model, buffer, result)
+        except Exception as err:  # noqa: BLE001  whatever a state of the wrong form makes torch or numpy raise
+            checkpoint.set_aside(checkpoint.file(saved["episodes"]), f"it does not fit this cell ({err})")
+            streams, model, planner, explorer, buffer, result = build()  # nothing of the failed load may remain
+            first = 0
         for episode in range(first):
             event = EpisodeEvent(episode, result.returns[episode].copy(), result.diagnostics[episode],
                                  result.timing[episode], replayed=True)
@@ -369,11 +559,16 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim,
         result.returns[episode] = returns
         result.diagnostics.append(diagnostics)
         result.timing.append(dict(clock))
-        event = EpisodeEvent(episode=episode, returns=returns.copy(), diagnostics=diagnostics, timing=dict(clock))
+        record, failure = None, None
         if checkpoint is not None and episode + 1 < config.episodes:
-            state = {"episodes": episode + 1, "streams": streams, "model": model, "planner": planner,
-                     "explorer": explorer, "buffer": buffer, "result": result}
-            checkpoint = checkpoint if checkpoint.save(state) else None
+            try:
+                record = checkpoint.save(_loop_state(episode + 1, streams, model, buffer, result))
+            except OSError as err:
+                failure = err  # after the episode is reported: a full disk must not cost the episode itself
+        event = EpisodeEvent(episode=episode, returns=returns.copy(), diagnostics=diagnostics, timing=dict(clock),
+                             checkpoint=None if record is None else (checkpoint.name, record.episodes, record.sha256))
         for observer in observers:
             observer.on_episode(event)
+        if failure is not None:
+            raise failure
     return result

@@ -13,11 +13,13 @@ Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA applica
          time_planning, time_training, time_simulation, time_wall, checksum)
     episodes(run_id, seed, episode, return, wall_s, timing_json, diagnostics_json, checksum)
         PRIMARY KEY (run_id, seed, episode)
+    checkpoints(name PRIMARY KEY, episodes, sha256, checksum)   (what each checkpoint beside the store holds)
 
 Every row carries a checksum of its other columns (`row_checksum`), checked whenever it is read, and SQLite's
-integrity check runs on every opening: a damaged file (a flipped bit, a tampered value) is refused with an error
-naming it, never read as a different result. Version 1 (no checksums, no 'interrupted') is read as it is and
-upgraded in one transaction the first time it is opened for writing.
+integrity check runs on every opening: a damaged file (a flipped bit, a torn page, a value changed by accident) is
+refused with an error naming it, never read as a different result. The checksum has no key and a store of
+version 1 has none: they guard against accidents and damage, not against a person who may write the file. Versions 1 (no checksums, no 'interrupted') and 2 (no table
+`checkpoints`) are read as they are and upgraded in one transaction the first time they are opened for writing.
 """
 
 from __future__ import annotations
@@ -44,8 +46,8 @@ import numpy as np
 from mbrl_mujoco.config import IDENTITY_EXEMPT, canonical_json, config_from_dict, config_to_dict, hash_config
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 
-SCHEMA_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 """Schema versions this release reads; a writable opening upgrades an older one to SCHEMA_VERSION."""
 APPLICATION_ID = 0x4D42524C  # "MBRL": tells our stores apart from any other SQLite file
 STATUSES = ("running", "done", "failed", "interrupted")
@@ -97,6 +99,16 @@ CREATE TABLE episodes (
 );
 """
 
+_CHECKPOINTS_SCHEMA = """
+CREATE TABLE checkpoints (
+    name TEXT PRIMARY KEY,
+    episodes INTEGER NOT NULL,
+    sha256 TEXT NOT NULL,
+    checksum TEXT
+);
+"""
+"""Version 3: what each checkpoint beside the store holds, recorded with the episode it was saved after."""
+
 
 @contextlib.contextmanager
 def transaction(conn: sqlite3.Connection):
@@ -118,8 +130,11 @@ COLUMNS = {
              "versions_json", "git_rev", "device", "host", "pid", "status", "error", "started_at", "finished_at",
              "time_planning", "time_training", "time_simulation", "time_wall"),
     "episodes": ("run_id", "seed", "episode", "return", "wall_s", "timing_json", "diagnostics_json"),
+    "checkpoints": ("name", "episodes", "sha256"),
 }
 """The columns of each table of the schema, checked on opening."""
+TABLES = {1: ("runs", "episodes"), 2: ("runs", "episodes"), 3: ("runs", "episodes", "checkpoints")}
+"""The tables of each schema version."""
 
 
 class StoreError(Exception):
@@ -313,7 +328,7 @@ class ResultsStore:
             conn = self._connect(str(path))
             try:
                 # One script in one transaction (executescript commits whatever is open before it runs).
-                conn.executescript(f"BEGIN; {_SCHEMA} PRAGMA application_id = {APPLICATION_ID};"
+                conn.executescript(f"BEGIN; {_SCHEMA} {_CHECKPOINTS_SCHEMA} PRAGMA application_id = {APPLICATION_ID};"
                                    f" PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;")
             except sqlite3.Error as err:
                 conn.close()
@@ -354,7 +369,8 @@ class ResultsStore:
                 "a new store"
             )
         try:
-            for table, expected in COLUMNS.items():
+            for table in TABLES[version]:
+                expected = COLUMNS[table]
                 have = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
                 expected += ("checksum",) if version >= 2 else ()
                 if missing := [c for c in expected if c not in have]:
@@ -379,24 +395,27 @@ class ResultsStore:
                 raise
 
     def _upgrade(self, conn: sqlite3.Connection) -> None:
-        """Version 1 → 2 in one transaction: both tables rebuilt (SQLite cannot change a CHECK constraint in place)
-        with 'interrupted' among the statuses and every row's checksum; run ids and their sequence are kept."""
+        """To SCHEMA_VERSION in one transaction. 1 → 2: both tables rebuilt (SQLite cannot change a CHECK constraint
+        in place) with 'interrupted' among the statuses and every row's checksum; run ids and their sequence are
+        kept. 2 → 3: the table of checkpoints added (empty: an older release's checkpoints are never read)."""
         conn.execute("PRAGMA foreign_keys = OFF")  # it cannot change inside a transaction
         try:
             with self._transaction(f"the upgrade to schema version {SCHEMA_VERSION}", conn):
-                seq = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'runs'").fetchone()
-                conn.execute("DROP INDEX runs_cell")
-                for table in COLUMNS:
-                    conn.execute(f"ALTER TABLE {table} RENAME TO old_{table}")
-                for statement in filter(str.strip, _SCHEMA.split(";")):
-                    conn.execute(statement)
-                for table, columns in COLUMNS.items():
-                    names = ", ".join(columns)
-                    conn.execute(f"INSERT INTO {table} ({names}) SELECT {names} FROM old_{table}")
-                    conn.execute(f"DROP TABLE old_{table}")
-                    _seal(conn, table)
-                if seq is not None:
-                    conn.execute("UPDATE sqlite_sequence SET seq = ? WHERE name = 'runs'", (seq[0],))
+                if self.version < 2:
+                    seq = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'runs'").fetchone()
+                    conn.execute("DROP INDEX runs_cell")
+                    for table in TABLES[2]:
+                        conn.execute(f"ALTER TABLE {table} RENAME TO old_{table}")
+                    for statement in filter(str.strip, _SCHEMA.split(";")):
+                        conn.execute(statement)
+                    for table in TABLES[2]:
+                        names = ", ".join(COLUMNS[table])
+                        conn.execute(f"INSERT INTO {table} ({names}) SELECT {names} FROM old_{table}")
+                        conn.execute(f"DROP TABLE old_{table}")
+                        _seal(conn, table)
+                    if seq is not None:
+                        conn.execute("UPDATE sqlite_sequence SET seq = ? WHERE name = 'runs'", (seq[0],))
+                conn.execute(_CHECKPOINTS_SCHEMA)
                 conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         finally:
             conn.execute("PRAGMA foreign_keys = ON")
@@ -500,7 +519,8 @@ class ResultsStore:
         *,
         wall_s: float | None = None,
     ) -> None:
-        """Commit one episode of all seeds (a row per seed) in one transaction."""
+        """Commit one episode of all seeds (a row per seed) in one transaction, with the record of the checkpoint
+        saved after it (`event.checkpoint`: name, episodes, SHA-256), which a resumed run is checked against."""
         returns = np.asarray(event.returns, dtype=float).reshape(-1)
         if returns.shape[0] != len(seeds):
             raise ValueError(f"episode {event.episode}: {returns.shape[0]} returns for {len(seeds)} seeds")
@@ -524,6 +544,11 @@ class ResultsStore:
                 rows,
             )
             _seal(conn, "episodes", "run_id = ? AND episode = ?", (run_id, int(event.episode)))
+            if event.checkpoint is not None:
+                name, episodes, sha256 = event.checkpoint
+                conn.execute("INSERT OR REPLACE INTO checkpoints (name, episodes, sha256) VALUES (?, ?, ?)",
+                             (str(name), int(episodes), str(sha256)))
+                _seal(conn, "checkpoints", "name = ?", (str(name),))
 
     def finish_run(self, run_id: int, *, error: str | None = None, interrupted: bool = False) -> None:
         """Set a run's status to 'done' (no error), 'failed' (with the error text) or, with `interrupted` (Ctrl-C,
@@ -604,6 +629,14 @@ class ResultsStore:
             raise StoreError(f"results store {self.path} is damaged: {what} does not match its checksum; restore "
                              "the file from a copy (a committed store: git checkout)")
         return row
+
+    def checkpoint_records(self) -> dict[str, tuple[int, str]]:
+        """What the store records of each checkpoint beside it: name → (episodes, SHA-256); none before version 3."""
+        if self.version < 3:
+            return {}
+        return {row["name"]: (int(row["episodes"]), row["sha256"])
+                for row in (self._verified(row, "checkpoints", f"the record of checkpoint {row['name']}")
+                            for row in self._query("SELECT * FROM checkpoints ORDER BY name"))}
 
     def episode_count(self, run_id: int) -> int:
         """Number of episode rows (seed × episode) of a run."""

@@ -285,7 +285,7 @@ def test_a_killed_cell_resumes_after_its_last_episode(tmp_path, capsys):
     proc = subprocess.Popen(command(killed, "--cell-runner", "test_bench:paused_checkpointed_runner"), cwd=tmp_path,
                             env=fake_env(PAUSE_CELL="pendulum/det_nn", CHECKPOINTS=str(checkpoints)),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    _kill_when(proc, lambda: killed.exists() and list(checkpoints.glob("*.pkl")) and len(_wall_of_episodes(killed)) == 2,
+    _kill_when(proc, lambda: killed.exists() and list(checkpoints.glob("*.pt")) and len(_wall_of_episodes(killed)) == 2,
                "the cell never finished its first episode")
     first_episode = _wall_of_episodes(killed)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -283,43 +284,166 @@ class StopAfter(BaseObserver):
 def test_a_run_stopped_after_an_episode_resumes_from_its_checkpoint_with_the_same_numbers(tmp_path, model, stop):
     config = small(model=model, episodes=4)
     whole = run_cell(config)
-    checkpoint = loop.Checkpoint(tmp_path / "cell.pkl", key="this run")
+    checkpoint = loop.Checkpoint(tmp_path / "cell", key="this run")
     with pytest.raises(stop):
         run_cell(config, [StopAfter(1, stop)], checkpoint)
-    assert checkpoint.path.exists()  # kept: Ctrl-C, or a failure (a full disk, say) that may not come again
+    assert sorted(checkpoint.files()) == [1, 2]  # kept: Ctrl-C, or a failure (a full disk, say) that may not come again
     resumed = Recorder()
     result = run_cell(config, [resumed], checkpoint)
     np.testing.assert_array_equal(result.returns, whole.returns)  # bit for bit
     assert [e.episode for e in resumed.episodes] == [0, 1, 2, 3]  # the saved episodes reported again, then the rest
     assert [e.replayed for e in resumed.episodes] == [True, True, False, False]
     np.testing.assert_array_equal(resumed.episodes[1].returns, whole.returns[1])
-    assert resumed.error is None and not checkpoint.path.exists()  # removed once the run ends
+    assert resumed.error is None and not list(tmp_path.iterdir())  # removed once the run ends
 
 
-def test_a_checkpoint_of_another_key_or_damaged_is_ignored_and_the_run_starts_over(tmp_path, capsys):
+def test_a_checkpoint_of_another_key_or_damaged_is_set_aside_and_the_run_starts_over(tmp_path, capsys):
     config = small(episodes=3)
     whole = run_cell(config)
-    path = tmp_path / "cell.pkl"
+    path = tmp_path / "cell"
     with pytest.raises(KeyboardInterrupt):
         run_cell(config, [StopAfter(0)], loop.Checkpoint(path, key="old code"))
     other = Recorder()
     result = run_cell(config, [other], loop.Checkpoint(path, key="new code"))
     assert [e.episode for e in other.episodes] == [0, 1, 2]
     np.testing.assert_array_equal(result.returns, whole.returns)
-    path.write_bytes(b"not a pickle")
+    err = capsys.readouterr().err
+    assert f"checkpoint {path}.1.pt is not used: it belongs to another configuration" in err and "set aside" in err
+    assert (tmp_path / "cell.1.pt.set-aside").exists()
+    (tmp_path / "cell.1.pt").write_bytes(b"not a checkpoint")
     result = run_cell(config, [], loop.Checkpoint(path, key="new code"))
-    assert "cannot be read" in capsys.readouterr().err
+    assert "is not a checkpoint of tensors and plain values" in capsys.readouterr().err
     np.testing.assert_array_equal(result.returns, whole.returns)
 
 
-def test_a_model_that_cannot_be_pickled_runs_without_checkpoints_and_so_do_recordings(tmp_path, second_fit_diverges,
-                                                                                      monkeypatch, capsys):
+class Payload:
+    """What a hostile checkpoint holds: unpickling it would create `marker` (as `os.system(...)` would run)."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
+@pytest.mark.parametrize("how", ["pickle", "torch.save"])
+def test_a_malicious_checkpoint_executes_nothing(tmp_path, capsys, how):
+    import pickle
+
+    marker = tmp_path / "it ran"
+    file = tmp_path / "cell.1.pt"
+    state = {"format": loop.CHECKPOINT_FORMAT, "key": "k", "episodes": 1, "model": Payload(marker)}
+    if how == "pickle":
+        file.write_bytes(pickle.dumps(state))
+    else:
+        torch.save(state, file)
+    config = small(episodes=2)
     recorder = Recorder()
-    with pytest.raises(ModelDiverged):  # the fixture's model, whose fit is a local function, fails at its 2nd fit
-        run_cell(small(episodes=4), [recorder], loop.Checkpoint(tmp_path / "cell.pkl", key="k"))
-    assert "cannot be pickled" in capsys.readouterr().err and [e.episode for e in recorder.episodes] == [0, 1]
-    assert not list(tmp_path.iterdir())  # nor a part file left
-    path = tmp_path / "cell.pkl"
+    run_cell(config, [recorder], loop.Checkpoint(tmp_path / "cell", key="k"))
+    assert not marker.exists()
+    assert [e.replayed for e in recorder.episodes] == [False, False]  # started over
+    assert "is not a checkpoint of tensors and plain values" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("forge", ["episodes 99", "episodes 5", "returns of another shape", "one seed's streams",
+                                   "other weights' shape"])
+def test_a_checkpoint_that_does_not_fit_the_cell_is_set_aside_and_the_run_starts_over(tmp_path, capsys, forge):
+    config = small(episodes=4)
+    whole = run_cell(config)
+    path = tmp_path / "cell"
+    with pytest.raises(KeyboardInterrupt):
+        run_cell(config, [StopAfter(1)], loop.Checkpoint(path, key="k"))
+    state = torch.load(tmp_path / "cell.2.pt", weights_only=True)
+    for file in tmp_path.iterdir():
+        file.unlink()
+    episodes = {"episodes 99": 99, "episodes 5": 5}.get(forge, 2)
+    state["episodes"] = episodes
+    if forge == "returns of another shape":
+        state["result"]["returns"] = state["result"]["returns"][:1]
+    elif forge == "one seed's streams":
+        state["streams"] = state["streams"][:1]
+    elif forge == "other weights' shape":
+        state["model"]["weights"][0] = state["model"]["weights"][0][:, :-1]
+    torch.save(state, tmp_path / f"cell.{episodes}.pt")
+    recorder = Recorder()
+    result = run_cell(config, [recorder], loop.Checkpoint(path, key="k"))
+    np.testing.assert_array_equal(result.returns, whole.returns)
+    assert not any(e.replayed for e in recorder.episodes)
+    assert f"checkpoint {path}.{episodes}.pt is not used: it does not fit this cell" in capsys.readouterr().err
+
+
+def checkpoint_of(tmp_path, config, stop_after=1):
+    """The checked checkpoint a run of `config` stopped after episode `stop_after` leaves, as bench sees it."""
+    records = []
+
+    class Keep(BaseObserver):
+        def on_episode(self, event):
+            records.append(event.checkpoint)
+
+    with pytest.raises(KeyboardInterrupt):
+        run_cell(config, [Keep(), StopAfter(stop_after)], loop.Checkpoint(tmp_path / "cell", key="k"))
+    name, episodes, sha256 = records[-1]
+    return loop.Checkpoint(tmp_path / "cell", key="k", record=loop.CheckpointRecord(episodes, sha256), checked=True)
+
+
+def flipped(file, bit):
+    data = bytearray(file.read_bytes())
+    data[bit // 8] ^= 1 << (bit % 8)
+    file.write_bytes(bytes(data))
+
+
+def test_a_flipped_bit_in_a_checkpoint_gives_the_uninterrupted_numbers_or_a_warning_and_a_fresh_start(tmp_path, capsys):
+    config = small(episodes=3)
+    whole = run_cell(config)
+    checkpoint = checkpoint_of(tmp_path, config)
+    file = checkpoint.file(checkpoint.record.episodes)
+    good = file.read_bytes()
+    for bit in np.random.default_rng(0).choice(8 * len(good), size=3, replace=False):
+        file.write_bytes(good)
+        flipped(file, int(bit))
+        capsys.readouterr()
+        recorder = Recorder()
+        result = run_cell(config, [recorder], checkpoint)
+        np.testing.assert_array_equal(result.returns, whole.returns)
+        assert not any(e.replayed for e in recorder.episodes)
+        assert "its bytes are not those the results store recorded" in capsys.readouterr().err
+    file.write_bytes(good)  # and the recorded bytes resume
+    recorder = Recorder()
+    np.testing.assert_array_equal(run_cell(config, [recorder], checkpoint).returns, whole.returns)
+    assert [e.replayed for e in recorder.episodes] == [True, True, False]
+
+
+@pytest.mark.slow
+def test_every_flipped_bit_of_a_small_checkpoint_is_caught(tmp_path, capsys):
+    config = small(episodes=2, **{"model.hidden": "2", "buffer_size": "20", "episode_steps": "10"})
+    checkpoint = checkpoint_of(tmp_path, config, stop_after=0)
+    file = checkpoint.file(1)
+    good = file.read_bytes()
+    assert checkpoint.parse(good, file)["episodes"] == 1
+    for bit in range(8 * len(good)):
+        data = bytearray(good)
+        data[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(loop.CheckpointError, match="its bytes are not those the results store recorded"):
+            checkpoint.parse(bytes(data), file)
+
+
+def test_a_model_that_does_not_declare_its_state_runs_without_checkpoints_and_so_do_recordings(tmp_path, monkeypatch,
+                                                                                              capsys):
+    real_build = loop.build_model
+
+    def undeclared(config, task, generators):
+        model = real_build(config, task, generators)
+        model.state_attributes = None  # as a plugin model that says nothing about its state
+        return model
+
+    monkeypatch.setattr(loop, "build_model", undeclared)
+    recorder = Recorder()
+    run_cell(small(episodes=3), [recorder], loop.Checkpoint(tmp_path / "cell", key="k"))
+    assert "does not declare its state" in capsys.readouterr().err and [e.episode for e in recorder.episodes] == [0, 1, 2]
+    assert not list(tmp_path.iterdir())
+    monkeypatch.undo()
+    path = tmp_path / "cell"
     saves = []
     monkeypatch.setattr(loop.Checkpoint, "save", lambda self, state: saves.append(state))
     run_cell(small(episodes=2), [Recorder(wants_steps=True)], loop.Checkpoint(path, key="k"))

@@ -121,7 +121,7 @@ def test_a_fault_during_the_upgrade_leaves_a_version_1_store_as_it_was(tmp_path,
         try:
             ResultsStore(path).close()
         except StoreWriteError as err:
-            assert "the upgrade to schema version 2 was not stored: injected fault" in str(err)
+            assert f"the upgrade to schema version {SCHEMA_VERSION} was not stored: injected fault" in str(err)
             assert _dump(path) == before, f"a fault at statement {k} of the upgrade changed the store"
         else:  # more statements than the upgrade has: it went through
             assert _dump(path)[0] == SCHEMA_VERSION and k > 10

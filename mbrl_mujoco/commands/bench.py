@@ -91,7 +91,12 @@ def load_runner(spec: str | None, results: Path, *, ray: bool) -> Callable:
     from mbrl_mujoco.grid import CheckpointedRunner, default_runner
 
     if spec is None:
-        return default_runner if ray else CheckpointedRunner(results.with_name(results.name + ".checkpoints"))
+        if ray:
+            return default_runner
+        folder = results.with_name(results.name + ".checkpoints")
+        if folder.exists() and not folder.is_dir():
+            raise ValueError(f"{folder} is not a folder, and bench keeps its checkpoints there; move it away")
+        return CheckpointedRunner(folder)
     module, _, name = spec.partition(":")
     try:
         return getattr(import_module(module), name)
@@ -144,6 +149,7 @@ def main(args: argparse.Namespace) -> int:
         if args.executor == "ray":
             grid.import_ray()
         results = Path(args.results)
+        runner = with_records(runner, results)
         if args.dry_run:
             print_plan(cells, results, runner, force=args.force)
             return 0
@@ -182,6 +188,19 @@ def main(args: argparse.Namespace) -> int:
             executor.close()
     print_summary(outcomes, store.path)
     return 1 if any(outcome.status in ("failed", "interrupted") for outcome in outcomes) else 0
+
+
+def with_records(runner: Callable, results: Path) -> Callable:
+    """bench's own runner given the store's records of its checkpoints (none while the store does not exist)."""
+    from dataclasses import replace
+
+    from mbrl_mujoco.grid import CheckpointedRunner
+    from mbrl_mujoco.results import ResultsStore
+
+    if not isinstance(runner, CheckpointedRunner) or not results.exists():
+        return runner
+    with ResultsStore(results, readonly=True) as store:
+        return replace(runner, records=store.checkpoint_records())
 
 
 def planned(cells, results: Path, *, force: bool):

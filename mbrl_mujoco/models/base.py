@@ -47,6 +47,39 @@ def check_finite(name: str, array: torch.Tensor | np.ndarray) -> None:
         raise ValueError(f"{name} contains NaN or infinite values; it must be finite")
 
 
+def check_fits(saved, template, what: str) -> None:
+    """Raise ValueError naming the entry where `saved` (a checkpoint's state) differs in structure from `template`
+    (the same component's own state, freshly built): a tensor of another shape or dtype, a list of another length,
+    a dictionary of other keys, a value of another type. A None in `template` (not learnt yet) admits anything,
+    which the component's own loading checks."""
+    if template is None:
+        return
+    if isinstance(template, torch.Tensor):
+        if not isinstance(saved, torch.Tensor) or saved.shape != template.shape or saved.dtype != template.dtype:
+            got = (f"{tuple(saved.shape)} {saved.dtype}" if isinstance(saved, torch.Tensor) else type(saved).__name__)
+            raise ValueError(f"{what} should be a {tuple(template.shape)} {template.dtype} tensor, got {got}")
+    elif isinstance(template, (list, tuple)):
+        if not isinstance(saved, (list, tuple)) or len(saved) != len(template):
+            raise ValueError(f"{what} should be a sequence of {len(template)}, got {_described(saved)}")
+        for i, (s, t) in enumerate(zip(saved, template)):
+            check_fits(s, t, f"{what}[{i}]")
+    elif isinstance(template, dict):
+        if not isinstance(saved, dict) or set(saved) != set(template):
+            raise ValueError(f"{what} should have the entries {sorted(template)}, got {_described(saved)}")
+        for key in template:
+            check_fits(saved[key], template[key], f"{what}.{key}")
+    elif type(saved) is not type(template):
+        raise ValueError(f"{what} should be a {type(template).__name__}, got {type(saved).__name__}")
+
+
+def _described(value) -> str:
+    if isinstance(value, dict):
+        return f"the entries {sorted(map(str, value))}"
+    if isinstance(value, (list, tuple)):
+        return f"a sequence of {len(value)}"
+    return f"a {type(value).__name__}"
+
+
 class DynamicsModel(abc.ABC):
     """S independent models (one per seed) trained and queried in one batched call.
 
@@ -60,6 +93,10 @@ class DynamicsModel(abc.ABC):
     settings: ClassVar[tuple[str, ...]] = ()
     label: ClassVar[str] = "DynamicsModel"
     """The model's name in tables and plots; a class that sets none is labelled by its class name."""
+    state_attributes: ClassVar[tuple[str, ...] | None] = None
+    """The attributes that change as the model learns, each a tensor, a number, None, or a list or tuple of them:
+    what `state_dict` saves for a cell's checkpoint, beside the seeds' generators. None (a plugin model that says
+    nothing): the model cannot express its state so, and its runs keep no checkpoints."""
     predicts_from_state: ClassVar[bool] = False
     """True for a model that predicts only from the simulator's true state (the oracle): it has no `predict`, is
     told the state before each plan (`observe_state`), and is measured through `imagine`."""
@@ -129,6 +166,24 @@ class DynamicsModel(abc.ABC):
                              f"got shapes {tuple(obs.shape)} and {tuple(actions.shape)}")
         check_finite("obs", obs)
         check_finite("actions", actions)
+
+    def state_dict(self) -> dict:
+        """What a checkpoint holds of the model: its generators' states and its `state_attributes`, only tensors and
+        plain values (loaded with `torch.load(weights_only=True)`, which executes nothing). NotImplementedError for
+        a model that does not declare its state."""
+        if self.state_attributes is None:
+            raise NotImplementedError(f"{type(self).__name__} does not declare its state (state_attributes)")
+        return {"generators": [g.get_state() for g in self.generators],
+                **{name: getattr(self, name) for name in self.state_attributes}}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what `state_dict` gave, on a model built from the same configuration; ValueError naming the entry
+        when `state` does not fit this model (another shape, type or length than its own)."""
+        check_fits(state, self.state_dict(), type(self).__name__)
+        for generator, saved in zip(self.generators, state["generators"]):
+            generator.set_state(saved)
+        for name in self.state_attributes or ():
+            setattr(self, name, state[name])
 
     @classmethod
     def for_task(cls, task: Task, **kwargs) -> DynamicsModel:

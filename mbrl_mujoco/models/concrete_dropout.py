@@ -58,6 +58,7 @@ class ConcreteDropoutNN(NeuralModel):
     TEMPERATURE = 0.1
     LENGTH_SCALE = 1e-4
     EPS = 1e-7
+    state_attributes = ("weights", "biases", "p_logit", "n_data")
     """The reference's guard inside its logarithms (Keras' epsilon)."""
 
     @classmethod

@@ -63,7 +63,7 @@ import numpy as np
 import torch
 
 from mbrl_mujoco.config import CHOICES, GP_MODES
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, ModelDiverged, Prediction, check_fits
 from mbrl_mujoco.models.standardize import Standardizer
 
 FAITHFUL_NOISE = 1e-3
@@ -191,15 +191,31 @@ class GaussianProcess(DynamicsModel):
             val_loss=np.full(self.n_seeds, np.nan),
         )
 
+    # A checkpoint (and a pickle) holds the data the posterior was conditioned on, not the posterior: the Cholesky
+    # factors are N × N float64 per kernel (32 MB at a 2000-row buffer), the data a few hundred kB.
+    state_attributes = ("log_lengthscale", "log_signal", "log_noise", "jitter", "_data")
+
+    def load_state_dict(self, state: dict) -> None:
+        data = state.get("_data")
+        if data is not None:
+            rows = data[0].shape[1] if isinstance(data, (list, tuple)) and len(data) == 2 and isinstance(
+                data[0], torch.Tensor) and data[0].dim() == 3 else 0
+            template = [torch.empty(self.n_seeds, rows, d, device=self.device, dtype=torch.float64)
+                        for d in (self.in_dim, self.out_dim)]
+            check_fits(data, template, "GaussianProcess._data")
+        super().load_state_dict(state)
+        self._posterior = None
+        if self._data is not None:
+            self._data = tuple(self._data)
+            self._condition(*self._data)  # the same operations on the same numbers: the same posterior
+
     def __getstate__(self) -> dict:
-        # A pickle (a cell's checkpoint) holds the data the posterior was conditioned on, not the posterior: the
-        # Cholesky factors are N × N float64 per kernel (32 MB at a 2000-row buffer), the data a few hundred kB.
         return {**self.__dict__, "_posterior": None}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update({"_data": None, **state})  # (a pickle from before 74949b3 holds its posterior instead)
         if self._data is not None:
-            self._condition(*self._data)  # the same operations on the same numbers: the same posterior
+            self._condition(*self._data)
 
     def _normalise(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, Standardizer,
                                                                      Standardizer, torch.Tensor]:

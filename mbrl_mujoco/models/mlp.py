@@ -32,7 +32,7 @@ from typing import ClassVar, Mapping, Sequence
 import torch
 
 from mbrl_mujoco.config import ModelConfig
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_fits
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.models.training import make_optimizer, train
 
@@ -147,6 +147,35 @@ class NeuralModel(DynamicsModel):
         """The Adam state of the last fit (training.make_optimizer); under config.train.keep_optimizer the next fit
         continues it, else every fit starts a new one."""
 
+    def state_dict(self) -> dict:
+        """`DynamicsModel.state_dict`, with the scalers as (mean, std) pairs and the Adam state as its moments and
+        step count (both None before the first fit)."""
+        state = super().state_dict()
+        state["scalers"] = None if self.scalers is None else [[s.mean, s.std] for s in self.scalers]
+        opt = self.optimizer
+        state["optimizer"] = None if opt is None else {"m": opt.m, "v": opt.v, "t": opt.t, "per_member": opt.per_member}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        state = dict(state)
+        scalers, optimizer = state.pop("scalers", None), state.pop("optimizer", None)
+        super().load_state_dict({**state, "scalers": None, "optimizer": None})
+        self.scalers = None
+        if scalers is not None:
+            dims = (self.in_dim, self.out_dim)
+            check_fits(scalers, [[torch.empty(self.n_seeds, 1, d, device=self.device, dtype=self.dtype)] * 2
+                                 for d in dims], "scalers")
+            self.scalers = tuple(Standardizer(mean=mean, std=std) for mean, std in scalers)
+        self.optimizer = None
+        if optimizer is not None:
+            # A new Adam over the restored parameters (it must update these very tensors), given the saved moments.
+            opt = make_optimizer(self.parameters(), self.config.train)
+            check_fits(optimizer, {"m": opt.m, "v": opt.v, "t": opt.t, "per_member": opt.per_member}, "optimizer")
+            if optimizer["per_member"] != opt.per_member:
+                raise ValueError(f"optimizer.per_member should be {opt.per_member} (train.keep_optimizer)")
+            opt.m, opt.v, opt.t = list(optimizer["m"]), list(optimizer["v"]), optimizer["t"]
+            self.optimizer = opt
+
     @classmethod
     def passes(cls, config: ModelConfig) -> int:
         """Networks each imagined row goes through (its members), for the cost and memory estimates."""
@@ -236,6 +265,7 @@ class _StackedMLP(NeuralModel):
     `config.loss_reduction` the MSE's reduction over outputs, `config.output_bias` whether the output layer has
     a bias (without one, `self.biases[-1]` is a constant zero that `parameters()` leaves out)."""
 
+    state_attributes = ("weights", "biases", "n_data")
     heads: int = 1
     """Output blocks of out_dim each: 1 (the mean), or 2 (mean and log-variance: the probabilistic ensemble)."""
 
@@ -437,6 +467,7 @@ class AnchoredEnsemble(_Ensemble):
                     "reacher": (2, 200), "hopper": (2, 500), "half_cheetah": (2, 500)}
 
     FIRST_LAYER_PRIOR_SCALE = 20.0
+    state_attributes = (*_StackedMLP.state_attributes, "anchors")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -29,6 +29,20 @@ class Oracle(DynamicsModel):
     """
 
     predicts_from_state = True
+    state_attributes = ("state",)
+
+    def state_dict(self) -> dict:
+        state = super().state_dict()
+        state["state"] = None if self.state is None else torch.from_numpy(self.state)  # a tensor: no numpy pickled
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        saved = state.get("state")
+        if saved is not None and (not isinstance(saved, torch.Tensor) or saved.dtype != torch.float64
+                                  or saved.dim() != 2 or saved.shape[0] != self.n_seeds):
+            raise ValueError(f"Oracle.state should be a float64 tensor with a row per seed ({self.n_seeds})")
+        super().load_state_dict({**state, "state": None})
+        self.state = None if saved is None else saved.numpy().copy()
 
     def __init__(self, *, task: Task, backend: str = "mujoco", **kwargs):
         """`kwargs` as DynamicsModel's; `task` and `backend` name the simulator it rolls out."""

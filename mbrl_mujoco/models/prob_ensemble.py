@@ -67,6 +67,7 @@ class ProbabilisticEnsemble(_Ensemble):
     so that the two differ only in the loss."""
 
     heads = 2
+    state_attributes = (*_Ensemble.state_attributes, "max_logvar", "min_logvar")
     MAX_LOGVAR_INIT = 0.5
     MIN_LOGVAR_INIT = -10.0
     BOUND_PENALTY = 0.01
