@@ -13,6 +13,7 @@ again, in the transaction that creates its new run. The cell then runs again fro
 from __future__ import annotations
 
 import abc
+import errno
 import multiprocessing as mp
 import os
 import queue as queue_module
@@ -25,7 +26,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
-from mbrl_mujoco.results import CellTaken, ResultsStore, StoreError, StoreWriter, error_text, writer_is_alive
+from mbrl_mujoco.results import (CellTaken, ResultsStore, StoreError, StoreWriteError, StoreWriter, error_text,
+                                 writer_is_alive)
 
 CellRunner = Callable[[Any, list], None]
 """`runner(config, observers)`: runs one cell, reporting to the observers (the loop's `run_cell`)."""
@@ -110,21 +112,24 @@ class Message:
     """What a worker tells the driver about cell `index`: kind ∈ {start, episode, end}.
 
     `episode` carries the EpisodeEvent (with `timing["wall"]` measured in the worker); `end` carries the error
-    text (None when the cell finished).
+    text (None when the cell finished) and, for a failure that every cell would meet (a full disk), `stop`: why
+    the whole grid stops.
     """
 
     index: int
     kind: str
     event: EpisodeEvent | None = None
     error: str | None = None
+    stop: str | None = None
     time: float = field(default_factory=time.time)
 
 
 class _Forwarder(BaseObserver):
     """The observer a worker hands to the runner: forwards each event to the driver through `put`."""
 
-    def __init__(self, index: int, put: Callable[[Message], None]):
+    def __init__(self, index: int, put: Callable[[Message], None], label: str = ""):
         self.index = index
+        self.label = label
         self.put = put
         self.started = False
         self.ended = False
@@ -150,13 +155,13 @@ class _Forwarder(BaseObserver):
         self.on_run_start()
         if not self.ended:
             self.ended = True
-            self.put(Message(self.index, "end", error=error_text(error)))
+            self.put(Message(self.index, "end", error=error_text(error), stop=grid_stop(error, self.label)))
 
 
 def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message], None]) -> None:
     """Run one cell in this process, forwarding its events; a failure is reported (and recorded), never raised,
     but for Ctrl-C and a store that refuses a write (the driver's own failure, when the cell runs inline)."""
-    forwarder = _Forwarder(index, put)
+    forwarder = _Forwarder(index, put, cell.label)
     forwarder.on_run_start()
     try:
         runner(cell.config, [forwarder])
@@ -166,6 +171,16 @@ def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message],
         forwarder.on_run_end(err)
     else:
         forwarder.on_run_end(None)
+
+
+def grid_stop(error: BaseException | None, label: str) -> str | None:
+    """Why the grid must stop after `error` ended the cell `label`, or None when only that cell failed: a full
+    disk (a checkpoint that could not be written) would fail every cell after it the same way."""
+    if isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT):
+        where = f" ({error.filename})" if error.filename else ""
+        return (f"{label}: a checkpoint could not be written{where}: the disk is full ({error.strerror}); free some "
+                "space and run the same command again; the episodes stored so far are intact")
+    return None
 
 
 def default_runner(config: Any, observers: list) -> None:
@@ -669,6 +684,8 @@ class Driver:
             outcome.status = "failed" if message.error is not None else "done"
             outcome.error = message.error
             outcome.seconds = time.perf_counter() - self._started.pop(index)
+            if message.stop is not None:
+                raise StoreWriteError(message.stop)  # as a write the store refused: the grid stops here
             if self.progress:
                 self.progress.cell_ended(cell, outcome)
         else:
