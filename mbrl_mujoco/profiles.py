@@ -28,7 +28,7 @@ from mbrl_mujoco.config import (
     validate_planner,
 )
 from mbrl_mujoco.models import MODEL_NAMES, MODELS, model_class
-from mbrl_mujoco.models.mlp import NeuralModel
+from mbrl_mujoco.models.mlp import NeuralModel, _Ensemble
 from mbrl_mujoco.planning import planner_class
 from mbrl_mujoco.sim import BACKENDS
 from mbrl_mujoco.tasks import DEFAULT_VARIANT, get_task, task_class, task_variants
@@ -313,20 +313,38 @@ def resolve_config(
 
 
 def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, int]:
-    """Bytes the largest tensors of a cell will take, by the setting that sizes each: the planner's sequences and
-    their predicted states (S × N × H × (obs + act)), the network activations of one planning step (S × N ×
-    members or MC passes × widest layer, a few alive at once), and the GP's kernel matrices and factors (S ×
-    kernels × B² in float64, B = buffer_size). A lower bound of what the cell needs, good to a small factor."""
+    """Bytes the largest tensors of a cell will take, by the setting that sizes each:
+    - the planner's sequences and their predicted states (S × N × H × (obs + act));
+    - the network activations of one planning step (S × N × members or MC passes × widest layer, a few alive at
+      once);
+    - the exploration candidates with their predictions and activations (S × C × (obs + act + passes × widest));
+    - the replay buffer (S × B × (2·obs + act) in float64, B = buffer_size), and the GP's kernel matrices and
+      factors (S × kernels × B² in float64);
+    - the networks' parameters, with their gradients, Adam's two moments and the best weights training keeps
+      (five copies; six with the anchored ensemble's anchors).
+    A lower bound of what the cell needs, good to a small factor."""
     s, n, h = len(config.seeds), config.planner.n_sequences, config.planner.horizon
     item = 8 if config.dtype == "float64" else 4
     model = config.model
     estimate = {"planner.n_sequences × planner.horizon": s * n * h * (obs_dim + act_dim) * item}
+    candidates = s * config.planner.n_explore_candidates * (obs_dim + act_dim) * item
+    buffer = s * config.buffer_size * (2 * obs_dim + act_dim) * 8
     if model.name in NN_MODELS:
-        passes = model_class(model.name).passes(model)
+        cls = model_class(model.name)
+        passes = cls.passes(model)
         estimate["model.hidden × planner.n_sequences"] = 4 * s * n * passes * max(model.hidden) * item
+        candidates += 4 * s * config.planner.n_explore_candidates * passes * max(model.hidden) * item
+        heads = 2 if model.name in ("prob_ensemble", "concrete_dropout") else 1
+        widths = [obs_dim + act_dim, *model.hidden, heads * obs_dim]
+        members = model.members if issubclass(cls, _Ensemble) else 1
+        parameters = s * members * sum(a * b + b for a, b in zip(widths, widths[1:]))
+        copies = 6 if model.name == "anchored_ensemble" else 5
+        estimate["model.hidden"] = copies * parameters * item
     if model.name == "gp":
         kernels = 1 if model.gp_kernel == "shared" else obs_dim
-        estimate["buffer_size"] = 3 * s * kernels * config.buffer_size ** 2 * 8
+        buffer += 3 * s * kernels * config.buffer_size ** 2 * 8
+    estimate["planner.n_explore_candidates"] = candidates
+    estimate["buffer_size"] = buffer
     return estimate
 
 

@@ -94,6 +94,11 @@ def run(argv, capsys):
         (["--env", "pendulum", "--model", "oracle", "--set", "planner.horizon=1000000000"],
          "from planner.n_sequences × planner.horizon: lower it"),
         (["--env", "pendulum", "--model", "gp", "--set", "buffer_size=2000000"], "from buffer_size: lower it"),
+        # the probe's (issue 34, D7): the replay buffer, the exploration candidates, the weights and Adam's state
+        (["--env", "pendulum", "--model", "det_nn", "--set", "buffer_size=100000000000"], "from buffer_size: lower it"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "planner.n_explore_candidates=10000000000"],
+         "from planner.n_explore_candidates: lower it"),
+        (["--env", "pendulum", "--model", "det_nn", "--set", "model.hidden=200000,200000"], "from model.hidden: lower it"),
         (["--env", "pendulum", "--model", "det_nn", "--device", "tpu"], "--device: invalid choice: 'tpu' (choose from 'auto', 'cpu', 'cuda')"),
     ],
 )
