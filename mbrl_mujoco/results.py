@@ -32,6 +32,7 @@ import math
 import os
 import socket
 import sqlite3
+import stat
 import subprocess
 import tempfile
 import time
@@ -159,6 +160,57 @@ def row_checksum(values: Iterable[Any]) -> str:
     """What a row stores in its `checksum` column: BLAKE2b (64 bits) of the `repr` of its other values, in
     `COLUMNS` order (exact for floats, and telling text from the bytes a damaged file may hold instead)."""
     return hashlib.blake2b(repr(tuple(values)).encode(), digest_size=8).hexdigest()
+
+
+LOCK_TIMEOUT_S = 30.0
+"""How long an opening or a write waits for another process's lock on the store."""
+
+
+def _is_lock(err: Exception) -> bool:
+    return getattr(err, "sqlite_errorname", "") in ("SQLITE_BUSY", "SQLITE_LOCKED")
+
+
+def _locked(path: Path, err: Exception) -> str:
+    return (f"results store {path} is locked: another process held its lock for more than {LOCK_TIMEOUT_S:g} s "
+            f"({err}); run the same command again once it is done")
+
+
+RESERVED_NAME_BYTES = len("-journal")
+"""What a store's name must leave below its file system's limit for SQLite's files beside it (-journal, -wal)."""
+
+
+def check_store_path(path: str | os.PathLike, *, reserve: int = 0) -> Path:
+    """`path` as a Path once it can name a results store; else StoreError in one line: an empty path, an SQLite URI
+    or ':memory:' (SQLite would open something else than the file, unchecked), a name too long for its file system
+    (with RESERVED_NAME_BYTES and `reserve` more bytes for the names derived from it), or something there that is
+    not a regular file or a folder (a FIFO, a device, a socket). A missing file is fine: it is created."""
+    text = os.fspath(path)
+    if not text:
+        raise StoreError("the results store's path is empty; give a file path such as results/results.db")
+    if text.startswith("file:") or text == ":memory:":
+        raise StoreError(f"results store {text!r} would be read by SQLite as a URI or an in-memory database, not "
+                         f"as a file; give a file path (./{text} for a file of that very name)")
+    path = Path(text)
+    try:
+        limit = os.pathconf(path.parent if path.parent.is_dir() else ".", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    size = len(os.fsencode(path.name))
+    if size + RESERVED_NAME_BYTES + reserve > limit:
+        raise StoreError(f"results store {text[:60]}…: its name is {size} bytes, and its file system allows "
+                         f"{limit - RESERVED_NAME_BYTES - reserve} (of {limit}, the rest for the files beside it); "
+                         "give a shorter name")
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return path
+    except OSError as err:
+        raise StoreError(f"results store {text}: {err.strerror or err}") from None
+    kinds = {stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device",
+             stat.S_IFSOCK: "a socket"}
+    if stat.S_IFMT(mode) in kinds:
+        raise StoreError(f"results store {text} is {kinds[stat.S_IFMT(mode)]}, not a file; give a file path")
+    return path
 
 
 def _write_failure(err: Exception) -> str:
@@ -290,7 +342,7 @@ class ResultsStore:
     """
 
     def __init__(self, path: str | os.PathLike, *, readonly: bool = False):
-        self.path = Path(path)
+        self.path = check_store_path(path)
         self.readonly = readonly
         self._conn = self._open()
 
@@ -306,6 +358,7 @@ class ResultsStore:
                 raise StoreError(f"results store {path} does not exist (run `mbrl-mujoco bench` or `run` first)")
             if path.stat().st_size == 0:
                 raise StoreError(f"results store {path} is an empty file, not a results store")
+            _check_header(path)  # SQLite reads a file shorter than its header as an empty database
             conn = self._connect(f"{path.resolve().as_uri()}?mode=ro")
             self._check(conn)
             return conn
@@ -320,12 +373,12 @@ class ResultsStore:
                 raise StoreError(f"results store {path} is an empty file, not a results store; remove it or pick another path")
             # Check the header before connecting writably, so that a foreign file is never touched.
             _check_header(path)
-            conn = self._connect(str(path))
+            conn = self._connect(path.resolve().as_uri())
             self._check(conn)
         else:
             if (why := write_error(folder)) is not None:
                 raise StoreError(f"cannot create results store {path}: folder {folder} is not writable ({why})")
-            conn = self._connect(str(path))
+            conn = self._connect(path.resolve().as_uri())
             try:
                 # One script in one transaction (executescript commits whatever is open before it runs).
                 conn.executescript(f"BEGIN; {_SCHEMA} {_CHECKPOINTS_SCHEMA} PRAGMA application_id = {APPLICATION_ID};"
@@ -343,7 +396,9 @@ class ResultsStore:
 
     def _connect(self, target: str) -> sqlite3.Connection:
         try:
-            conn = sqlite3.connect(target, uri=target.startswith("file:"), timeout=30.0, isolation_level=None)
+            # Always a URI of our making (`as_uri` escapes '?' and '#'), so that no name is read as SQLite's options
+            # or as ':memory:'.
+            conn = sqlite3.connect(target, uri=True, timeout=LOCK_TIMEOUT_S, isolation_level=None)
             conn.row_factory = sqlite3.Row
             conn.execute("PRAGMA foreign_keys = ON")
         except sqlite3.Error as err:
@@ -357,6 +412,8 @@ class ResultsStore:
             tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         except DAMAGE as err:
             conn.close()
+            if _is_lock(err):
+                raise StoreError(_locked(self.path, err)) from err
             raise StoreError(f"{self.path} is not a results store (corrupt or not SQLite: {err})") from err
         if app_id != APPLICATION_ID or not {"runs", "episodes"} <= tables:
             conn.close()
@@ -378,6 +435,9 @@ class ResultsStore:
                                      f"{', '.join(missing)}; restore the file from a copy")
             verdict = [row[0] for row in conn.execute("PRAGMA integrity_check")]
         except DAMAGE as err:
+            if _is_lock(err):
+                conn.close()
+                raise StoreError(_locked(self.path, err)) from err
             verdict = [str(err)]
         except StoreError:
             conn.close()
@@ -579,6 +639,8 @@ class ResultsStore:
     def delete_runs(self, run_ids: Iterable[int]) -> None:
         """Delete runs and their episodes (an interrupted or failed run before it is redone) in one transaction."""
         ids = {int(i) for i in run_ids}
+        if not ids:
+            return  # no write at all: a lock another process holds is then nothing to report here
         with self._transaction(f"the deletion of runs {sorted(ids)}") as conn:
             self._delete(conn, ids)
 

@@ -71,11 +71,20 @@ def check_record_path(path: str | os.PathLike) -> Path:
     path = Path(path)
     if path.suffix != ".rrd":
         raise ValueError(f"--record needs a path ending in .rrd (a rerun recording); got {str(path)!r}")
+    try:
+        path.stat()
+    except FileNotFoundError:
+        pass
+    except OSError as err:  # a name too long, a folder that is a file
+        raise ValueError(f"--record {str(path)[:80]!r}: {err.strerror or err}") from None
     folder = path.parent
     if not folder.is_dir():
         raise ValueError(f"--record {str(path)!r}: the folder {str(folder)!r} does not exist")
     if path.is_dir():
         raise ValueError(f"--record {str(path)!r} is a folder; give a file name ending in .rrd")
+    if path.exists() and not path.is_file():  # reading a FIFO's first bytes would wait for a writer forever
+        raise ValueError(f"--record {str(path)!r} is not a regular file (a FIFO, a device or a socket); give a file "
+                         "name ending in .rrd")
     if path.exists() and not is_recording(path):
         raise ValueError(f"--record {str(path)!r} exists and is not a rerun recording (it would be overwritten); "
                          "give a new file name, or remove the file first")

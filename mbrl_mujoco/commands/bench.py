@@ -130,7 +130,7 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.config import parse_set
     from mbrl_mujoco.profiles import uses_setting
     from mbrl_mujoco.models import MODEL_NAMES, model_class
-    from mbrl_mujoco.results import ResultsStore, StoreError
+    from mbrl_mujoco.results import ResultsStore, StoreError, check_store_path
     from mbrl_mujoco.tasks import TASK_NAMES, task_class
 
     # Everything that can be wrong with the request is checked here, before any cell starts.
@@ -140,6 +140,7 @@ def main(args: argparse.Namespace) -> int:
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
         overrides = with_planner(parse_set(args.overrides), args.planner)
+        check_store_path(args.results, reserve=len(".checkpoints"))  # before any look at it or beside it
         runner = load_runner(args.cell_runner, Path(args.results), ray=args.executor == "ray")
         unused = [key for key in overrides if not any(uses_setting(model, key) for model in models)]
         if unused:
