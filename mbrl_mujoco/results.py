@@ -34,6 +34,7 @@ import socket
 import sqlite3
 import stat
 import subprocess
+import sys
 import tempfile
 import time
 import traceback
@@ -344,6 +345,8 @@ class ResultsStore:
     def __init__(self, path: str | os.PathLike, *, readonly: bool = False):
         self.path = check_store_path(path)
         self.readonly = readonly
+        self._replaced_later: dict[int, set[int]] = {}
+        """Run id → the finished runs it replaces, deleted with its first episode (`start_run`)."""
         self._conn = self._open()
 
     # -- opening ------------------------------------------------------------------------------------------------
@@ -488,13 +491,24 @@ class ResultsStore:
             # store that is refused, so copy the log into the file instead: what this process wrote is then in
             # the file itself (for a copy or a commit of it), not only in the log the others keep open.
             self._conn.execute("PRAGMA busy_timeout = 1000")  # do not wait long on a reader at exit
+            failure = None
             try:
                 self._conn.execute("PRAGMA journal_mode = DELETE")
-            except sqlite3.Error:
+            except sqlite3.Error as err:
+                failure = err
                 try:
                     self._conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
                 except sqlite3.Error:
                     pass
+            self._conn.close()
+            wal = Path(f"{self.path}-wal")
+            if failure is not None and not _is_lock(failure) and wal.exists() and wal.stat().st_size > 0:
+                # (a full disk: the log cannot be copied into the file, which would have to grow)
+                print(f"results store {self.path}: its last writes are still in {wal.name} beside it, which could "
+                      f"not be merged into it ({failure}); keep the two files together (copy or move both), or "
+                      "run any mbrl-mujoco command that writes to it once there is room, which merges them",
+                      file=sys.stderr)
+            return
         self._conn.close()
 
     def __enter__(self) -> ResultsStore:
@@ -536,7 +550,8 @@ class ResultsStore:
         """Insert a run row with status 'running'; returns its id. `cell` has the keys CELL_KEYS.
 
         `replaces`: ids of runs (a failed attempt of the same cell, or the finished runs that `--force` redoes)
-        deleted, with their episodes, in the same transaction. With `claim`, the insertion claims the cell variant
+        deleted, with their episodes, in the same transaction; a finished one only in the transaction of the new
+        run's first episode (`add_episode`), so that a bench stopped before it keeps the result it had. With `claim`, the insertion claims the cell variant
         (cell and `config_hash`) for this process in that same transaction: a run of it that is done (and not
         replaced) or being written by a live process (`writer_is_alive`) raises CellTaken, and the stale ones
         (failed, interrupted, left running by a dead process) are replaced too. Two benches on one store thus
@@ -549,14 +564,18 @@ class ResultsStore:
         replaced = {int(i) for i in replaces}
         label = "/".join(cell[key] for key in CELL_KEYS)
         with self._transaction(f"the start of a run of {label}") as conn:
-            if claim:
-                for run in self.runs(**{key: cell[key] for key in CELL_KEYS}):
-                    if run.identity_hash != config_hash or run.id in replaced:
-                        continue
-                    if run.status == "done" or (run.status == "running" and writer_is_alive(run)):
-                        raise CellTaken(label, run)
-                    replaced.add(run.id)
-            self._delete(conn, replaced)
+            finished = set()
+            for run in self.runs(**{key: cell[key] for key in CELL_KEYS}):
+                if run.id in replaced:
+                    if run.status == "done":
+                        finished.add(run.id)
+                    continue
+                if not claim or run.identity_hash != config_hash:
+                    continue
+                if run.status == "done" or (run.status == "running" and writer_is_alive(run)):
+                    raise CellTaken(label, run)
+                replaced.add(run.id)
+            self._delete(conn, replaced - finished)
             cur = conn.execute(
                 "INSERT INTO runs (env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds,"
                 " versions_json, git_rev, device, host, pid, status, started_at)"
@@ -569,6 +588,8 @@ class ResultsStore:
                 ),
             )
             _seal(conn, "runs", "id = ?", (cur.lastrowid,))
+        if finished:
+            self._replaced_later[int(cur.lastrowid)] = finished
         return int(cur.lastrowid)
 
     def add_episode(
@@ -597,7 +618,9 @@ class ResultsStore:
             )
             for i, seed in enumerate(seeds)
         ]
+        later = self._replaced_later.get(run_id, set())
         with self._transaction(f"episode {event.episode} of run {run_id}") as conn:
+            self._delete(conn, later)
             conn.executemany(
                 "INSERT INTO episodes (run_id, seed, episode, return, wall_s, timing_json, diagnostics_json)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?)",
@@ -609,6 +632,7 @@ class ResultsStore:
                 conn.execute("INSERT OR REPLACE INTO checkpoints (name, episodes, sha256) VALUES (?, ?, ?)",
                              (str(name), int(episodes), str(sha256)))
                 _seal(conn, "checkpoints", "name = ?", (str(name),))
+        self._replaced_later.pop(run_id, None)
 
     def finish_run(self, run_id: int, *, error: str | None = None, interrupted: bool = False) -> None:
         """Set a run's status to 'done' (no error), 'failed' (with the error text) or, with `interrupted` (Ctrl-C,

@@ -384,3 +384,38 @@ def test_a_recording_on_a_full_disk_exits_non_zero_and_says_it_is_incomplete(tin
     with ResultsStore(tmp_path / "r.db", readonly=True) as store:  # the store, on another disk, is complete
         (run,) = store.runs()
         assert run.status == "done" and store.episode_count(run.id) == 2
+
+
+class _FullAtClose:
+    """A connection whose switch back to a rollback journal fails as on a full disk (the log cannot be merged)."""
+
+    def __init__(self, conn):
+        self._conn = conn
+
+    def execute(self, sql, *args):
+        if "journal_mode = DELETE" in sql or "wal_checkpoint" in sql:
+            raise sqlite3.OperationalError("database or disk is full")
+        return self._conn.execute(sql, *args)
+
+    def __getattr__(self, name):
+        return getattr(self._conn, name)
+
+
+def test_a_store_closed_on_a_full_disk_says_its_log_must_go_with_it(tmp_path, capsys):
+    """After a full-disk stop the last episodes are in the -wal file: moving only the .db loses them ("malformed"),
+    so closing says so, naming the file."""
+    path = _filled(tmp_path / "r.db", runs=1)
+    store = ResultsStore(path)
+    run = store.start_run(cell=CELL, config={"after": 1}, seeds=SEEDS)
+    store.add_episode(run, SEEDS, _episode(0))
+    reader = sqlite3.connect(path)  # keeps the log as a full disk would (SQLite merges it at the last close)
+    reader.execute("SELECT COUNT(*) FROM runs").fetchall()
+    store._conn = _FullAtClose(store._conn)
+    store.close()
+    err = capsys.readouterr().err
+    assert f"results store {path}: its last writes are still in r.db-wal beside it" in err
+    assert "keep the two files together (copy or move both)" in err
+    reader.close()
+    capsys.readouterr()
+    ResultsStore(path).close()  # with room, the next writable opening merges them
+    assert not Path(f"{path}-wal").exists() and capsys.readouterr().err == ""

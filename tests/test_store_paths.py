@@ -134,3 +134,32 @@ def test_deleting_no_runs_writes_nothing_and_reports_no_lock(tmp_path, monkeypat
         finally:
             other.execute("ROLLBACK")
             other.close()
+
+
+# -- --force keeps the finished run until its replacement has an episode ----------------------------------------
+
+
+def stops_before_any_episode(config, observers) -> None:
+    """A cell runner that is interrupted (Ctrl-C) before its first episode."""
+    raise KeyboardInterrupt
+
+
+def test_an_interrupted_force_keeps_the_finished_run_until_its_replacement_has_an_episode(tmp_path, capsys):
+    from test_bench import episodes_of, runs_of
+
+    db = tmp_path / "r.db"
+    grid_args = dict(envs="pendulum", models="det_nn")
+    assert cli_main(bench_args(db, "--workers", "0", "--cell-runner", "test_bench:fake_runner", **grid_args)) == 0
+    before = episodes_of(db)
+    assert cli_main(bench_args(db, "--workers", "0", "--force", "--cell-runner",
+                               "test_store_paths:stops_before_any_episode", **grid_args)) == 130
+    assert [row[3] for row in runs_of(db)] == ["done", "interrupted"]
+    assert episodes_of(db) == before
+    capsys.readouterr()
+    assert cli_main(["table", "--results", str(db)]) == 0  # the table still has the cell
+    table = capsys.readouterr().out
+    assert "Pendulum" in table and "no finished runs" not in table
+    assert cli_main(bench_args(db, "--workers", "0", "--force", "--cell-runner", "test_bench:fake_runner",
+                               **grid_args)) == 0
+    assert [row[3] for row in runs_of(db)] == ["done"]  # the old run went with the new run's first episode
+    assert episodes_of(db) == before  # (the fake runner's returns are the same every time)
