@@ -343,8 +343,10 @@ class Checkpoint:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             _write_file(part, data)
             os.replace(part, target)
-        except OSError:
+        except OSError as err:
             part.unlink(missing_ok=True)
+            if err.filename is None:  # a failed write names no file; the message should
+                raise OSError(err.errno, err.strerror, str(target)) from err
             raise
         for count, file in self.files().items():
             if count < episodes - 1 or count > episodes:

@@ -121,7 +121,7 @@ def test_a_full_disk_at_a_checkpoint_stops_the_grid_with_the_episode_stored_and_
         capsys.readouterr()
         assert cli_main(bench(db, models="det_nn,gp")) == 1
     err = capsys.readouterr().err
-    assert "mbrl-mujoco bench: error: pendulum/det_nn: a checkpoint could not be written" in err
+    assert f"mbrl-mujoco bench: error: pendulum/det_nn: a checkpoint could not be written ({folder_of(db)}/" in err
     assert "the disk is full (No space left on device); free some space and run the same command again" in err
     assert "FAILED" not in err and "Traceback" not in err
     assert [(env, model, episode) for env, model, seed, episode, _ in episodes_of(db) if seed == 0] == [
