@@ -3,6 +3,7 @@ one store, Ctrl-C, flipped bits, and a store of the previous schema version."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import os
 import shutil
@@ -46,9 +47,11 @@ def _filled(path: Path, runs: int = 2, episodes: int = 3) -> Path:
 def _dump(path: Path) -> tuple:
     """Everything a store holds, read without our code."""
     with sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True) as conn:
+        tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         return (conn.execute("PRAGMA user_version").fetchone()[0],
                 *(conn.execute(f"SELECT * FROM {table} ORDER BY 1, 2").fetchall()
-                  for table in ("runs", "episodes", "sqlite_sequence")))
+                  for table in ("runs", "episodes", "sqlite_sequence")),
+                *([conn.execute("SELECT * FROM checkpoints ORDER BY 1").fetchall()] if "checkpoints" in tables else []))
 
 
 # -- a fault between any two statements of a write ------------------------------------------------------------------
@@ -86,6 +89,8 @@ WRITES = {
     "start_run (with replacements and a claim)":
         lambda s: s.start_run(cell={**CELL, "model": "m0"}, config={"r": 0}, seeds=SEEDS, replaces=[2], claim=True),
     "add_episode": lambda s: s.add_episode(3, SEEDS, _episode(3)),
+    "add_episode (with its checkpoint's record)":
+        lambda s: s.add_episode(3, SEEDS, dataclasses.replace(_episode(3), checkpoint=("cell", 4, "ab" * 32))),
     "finish_run": lambda s: s.finish_run(3, error="FloatingPointError"),
     "delete_runs": lambda s: s.delete_runs([2, 3]),
 }
@@ -174,7 +179,7 @@ def test_a_version_1_store_is_read_as_it_is_and_upgraded_when_written(tmp_path):
         new = store.start_run(cell=CELL, config={}, seeds=[0])
         assert new == 4  # the id sequence is kept: ids of deleted runs are never reused
         store.finish_run(new, interrupted=True)  # a status version 1 did not have
-    version, runs, episodes, _ = _dump(path)
+    version, runs, episodes, *_ = _dump(path)
     assert version == SCHEMA_VERSION
     assert all(row[-1] == row_checksum(row[:-1]) for row in runs + episodes)
     with sqlite3.connect(path) as conn:
@@ -419,3 +424,22 @@ def test_a_store_closed_on_a_full_disk_says_its_log_must_go_with_it(tmp_path, ca
     capsys.readouterr()
     ResultsStore(path).close()  # with room, the next writable opening merges them
     assert not Path(f"{path}-wal").exists() and capsys.readouterr().err == ""
+
+
+def test_a_version_2_store_is_read_as_it_is_and_gains_the_records_of_checkpoints_when_written(tmp_path):
+    path = _filled(tmp_path / "v2.db")
+    with sqlite3.connect(path) as conn:  # as version 2 wrote it: no table of checkpoints
+        conn.executescript("DROP TABLE checkpoints; PRAGMA user_version = 2;")
+    before = _dump(path)
+    with ResultsStore(path, readonly=True) as store:
+        old = store.runs()
+        assert store.checkpoint_records() == {}
+    assert _dump(path) == before
+    with ResultsStore(path) as store:
+        assert store.runs() == old
+        run = store.start_run(cell=CELL, config={"new": 1}, seeds=SEEDS)
+        store.add_episode(run, SEEDS, dataclasses.replace(_episode(0), checkpoint=("cell", 1, "cd" * 32)))
+        assert store.checkpoint_records() == {"cell": (1, "cd" * 32)}
+    version, runs, episodes, _, checkpoints = _dump(path)
+    assert version == SCHEMA_VERSION == 3 and runs[:2] == before[1]
+    assert [row[-1] == row_checksum(row[:-1]) for row in checkpoints] == [True]
