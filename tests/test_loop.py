@@ -448,3 +448,16 @@ def test_a_model_that_does_not_declare_its_state_runs_without_checkpoints_and_so
     monkeypatch.setattr(loop.Checkpoint, "save", lambda self, state: saves.append(state))
     run_cell(small(episodes=2), [Recorder(wants_steps=True)], loop.Checkpoint(path, key="k"))
     assert saves == []  # a recording's steps of the saved episodes could not be given again
+
+
+def test_a_state_read_onto_the_cpu_goes_to_the_models_device_as_leaf_tensors():
+    """A checkpoint is read onto the CPU; a CUDA model's restored parameters must again be leaves on its device,
+    with their requires_grad, or its optimiser would update copies (the 'meta' device stands in for a GPU)."""
+    from mbrl_mujoco.models.base import on_device
+
+    weight, steps = torch.ones(2, 3, requires_grad=True), torch.zeros(2, dtype=torch.long)
+    moved = on_device({"weights": [weight], "t": steps, "n": 3, "none": None}, torch.device("meta"))
+    assert moved["weights"][0].device.type == "meta" and moved["weights"][0].is_leaf
+    assert moved["weights"][0].requires_grad and not moved["t"].requires_grad
+    assert moved["n"] == 3 and moved["none"] is None
+    assert on_device(weight, torch.device("cpu")) is weight  # already there: the very tensor

@@ -72,6 +72,20 @@ def check_fits(saved, template, what: str) -> None:
         raise ValueError(f"{what} should be a {type(template).__name__}, got {type(saved).__name__}")
 
 
+def on_device(value, device: torch.device):
+    """`value` with its tensors on `device` (a checkpoint is read onto the CPU), each still a leaf tensor with its
+    own requires_grad, as an optimiser needs; a tensor already there is kept as it is."""
+    if isinstance(value, torch.Tensor):
+        if value.device == torch.device(device):
+            return value
+        return value.detach().to(device).requires_grad_(value.requires_grad)
+    if isinstance(value, (list, tuple)):
+        return type(value)(on_device(v, device) for v in value)
+    if isinstance(value, dict):
+        return {k: on_device(v, device) for k, v in value.items()}
+    return value
+
+
 def _described(value) -> str:
     if isinstance(value, dict):
         return f"the entries {sorted(map(str, value))}"
@@ -183,7 +197,7 @@ class DynamicsModel(abc.ABC):
         for generator, saved in zip(self.generators, state["generators"]):
             generator.set_state(saved)
         for name in self.state_attributes or ():
-            setattr(self, name, state[name])
+            setattr(self, name, on_device(state[name], self.device))
 
     @classmethod
     def for_task(cls, task: Task, **kwargs) -> DynamicsModel:

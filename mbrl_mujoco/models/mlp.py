@@ -32,7 +32,7 @@ from typing import ClassVar, Mapping, Sequence
 import torch
 
 from mbrl_mujoco.config import ModelConfig
-from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_fits
+from mbrl_mujoco.models.base import DynamicsModel, FitReport, Prediction, check_fits, on_device
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.models.training import make_optimizer, train
 
@@ -165,7 +165,7 @@ class NeuralModel(DynamicsModel):
             dims = (self.in_dim, self.out_dim)
             check_fits(scalers, [[torch.empty(self.n_seeds, 1, d, device=self.device, dtype=self.dtype)] * 2
                                  for d in dims], "scalers")
-            self.scalers = tuple(Standardizer(mean=mean, std=std) for mean, std in scalers)
+            self.scalers = tuple(Standardizer(mean=mean, std=std) for mean, std in on_device(scalers, self.device))
         self.optimizer = None
         if optimizer is not None:
             # A new Adam over the restored parameters (it must update these very tensors), given the saved moments.
@@ -173,6 +173,7 @@ class NeuralModel(DynamicsModel):
             check_fits(optimizer, {"m": opt.m, "v": opt.v, "t": opt.t, "per_member": opt.per_member}, "optimizer")
             if optimizer["per_member"] != opt.per_member:
                 raise ValueError(f"optimizer.per_member should be {opt.per_member} (train.keep_optimizer)")
+            optimizer = on_device(optimizer, self.device)
             opt.m, opt.v, opt.t = list(optimizer["m"]), list(optimizer["v"]), optimizer["t"]
             self.optimizer = opt
 
