@@ -461,3 +461,28 @@ def test_a_state_read_onto_the_cpu_goes_to_the_models_device_as_leaf_tensors():
     assert moved["weights"][0].requires_grad and not moved["t"].requires_grad
     assert moved["n"] == 3 and moved["none"] is None
     assert on_device(weight, torch.device("cpu")) is weight  # already there: the very tensor
+
+
+class DeclaredRidge(DynamicsModel):
+    """A plugin's model that declares its state: a ridge fit per seed, its weights unset before the first fit."""
+
+    state_attributes = ("w",)
+
+    def fit(self, inputs, targets):
+        x = torch.cat([inputs, torch.ones_like(inputs[..., :1])], -1)
+        self.w = torch.linalg.solve(x.mT @ x + 1e-3 * torch.eye(x.shape[-1], dtype=x.dtype), x.mT @ targets)
+        return FitReport(np.ones(self.n_seeds), np.zeros(self.n_seeds), np.zeros(self.n_seeds))
+
+    def predict(self, inputs, *, variance=True):
+        return Prediction(torch.cat([inputs, torch.ones_like(inputs[..., :1])], -1) @ self.w, None, None)
+
+
+def test_a_plugin_model_that_declares_its_state_resumes_from_its_checkpoint_with_the_same_numbers(tmp_path):
+    config = small(model="test_loop:DeclaredRidge", episodes=3)
+    whole = run_cell(config)
+    checkpoint = loop.Checkpoint(tmp_path / "cell", key="k")
+    with pytest.raises(KeyboardInterrupt):
+        run_cell(config, [StopAfter(1)], checkpoint)
+    resumed = Recorder()
+    np.testing.assert_array_equal(run_cell(config, [resumed], checkpoint).returns, whole.returns)
+    assert [e.replayed for e in resumed.episodes] == [True, True, False]

@@ -188,7 +188,7 @@ class DynamicsModel(abc.ABC):
         if self.state_attributes is None:
             raise NotImplementedError(f"{type(self).__name__} does not declare its state (state_attributes)")
         return {"generators": [g.get_state() for g in self.generators],
-                **{name: getattr(self, name) for name in self.state_attributes}}
+                **{name: getattr(self, name, None) for name in self.state_attributes}}  # None: not set yet
 
     def load_state_dict(self, state: dict) -> None:
         """Restore what `state_dict` gave, on a model built from the same configuration; ValueError naming the entry

@@ -208,7 +208,7 @@ class MujocoSim(BatchedSim):
         return observations
 
     def __getstate__(self) -> dict:
-        """Pickled without the rollout thread pool and its scratch data (a checkpoint of the loop holds the oracle's
+        """Pickled without the rollout thread pool and its scratch data (for a process that is sent the oracle's
         simulator): every rollout sets their state anew, and they are made again on first use."""
         return {**self.__dict__, "_pool": None, "_pool_data": []}
 

@@ -18,6 +18,8 @@ class Ridge(DynamicsModel):
 
     settings = ()
     label = "Ridge regression (example)"
+    state_attributes = ("weights",)
+    """What changes as it learns, saved in bench's checkpoints (unset before the first fit, which is fine)."""
     penalty = 1e-3
     """The ridge penalty λ on every weight, bias included, so that the solve is well posed on few rows."""
 
