@@ -334,6 +334,8 @@ class Checkpoint:
         disk, then remove the ones before the previous; its record for the store. An OSError (a full disk) leaves
         no partial file behind and the earlier checkpoints as they were."""
         episodes = int(state["episodes"])
+        if (odd := _not_plain(state, "state")) is not None:
+            raise TypeError(f"{odd} is neither a tensor nor a plain value, so a checkpoint could not be read back")
         buffer = io.BytesIO()
         torch.save({**state, "format": CHECKPOINT_FORMAT, "key": self.key}, buffer)
         data = buffer.getvalue()
@@ -356,6 +358,18 @@ class Checkpoint:
     def remove(self) -> None:
         for file in self.files().values():
             file.unlink(missing_ok=True)
+
+
+def _not_plain(value, where: str) -> str | None:
+    """Where in `value` something other than tensors, numbers, strings, None and lists, tuples and dicts of them
+    is (what `torch.load(weights_only=True)` reads back), or None."""
+    if value is None or isinstance(value, (torch.Tensor, bool, int, float, str)):
+        return None
+    if isinstance(value, (list, tuple)):
+        return next((w for i, v in enumerate(value) if (w := _not_plain(v, f"{where}[{i}]")) is not None), None)
+    if isinstance(value, dict):
+        return next((w for k, v in value.items() if (w := _not_plain(v, f"{where}.{k}")) is not None), None)
+    return f"{where} (a {type(value).__name__})"
 
 
 def _write_file(path: Path, data: bytes) -> None:
@@ -567,6 +581,9 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim,
                 record = checkpoint.save(_loop_state(episode + 1, streams, model, buffer, result))
             except OSError as err:
                 failure = err  # after the episode is reported: a full disk must not cost the episode itself
+            except TypeError as err:  # a plugin model's state of another kind
+                print(f"checkpoint {checkpoint.path}: {err}; this run keeps none", file=sys.stderr)
+                checkpoint = None
         event = EpisodeEvent(episode=episode, returns=returns.copy(), diagnostics=diagnostics, timing=dict(clock),
                              checkpoint=None if record is None else (checkpoint.name, record.episodes, record.sha256))
         for observer in observers:

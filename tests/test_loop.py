@@ -486,3 +486,24 @@ def test_a_plugin_model_that_declares_its_state_resumes_from_its_checkpoint_with
     resumed = Recorder()
     np.testing.assert_array_equal(run_cell(config, [resumed], checkpoint).returns, whole.returns)
     assert [e.replayed for e in resumed.episodes] == [True, True, False]
+
+
+def test_a_model_whose_state_is_not_plain_runs_without_checkpoints_and_says_where(tmp_path, capsys):
+    class Opaque(DeclaredRidge):
+        def fit(self, inputs, targets):
+            report = super().fit(inputs, targets)
+            self.w = [self.w, object()]  # as a plugin holding, say, a solver's handle among its weights
+            return report
+
+        def predict(self, inputs, *, variance=True):
+            w = self.w[0] if isinstance(self.w, list) else self.w
+            return Prediction(torch.cat([inputs, torch.ones_like(inputs[..., :1])], -1) @ w, None, None)
+
+    recorder = Recorder()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(loop, "build_model", lambda config, task, generators: Opaque.for_task(
+            task, config=config.model, generators=list(generators), device="cpu", dtype=config.torch_dtype))
+        run_cell(small(episodes=3), [recorder], loop.Checkpoint(tmp_path / "cell", key="k"))
+    err = capsys.readouterr().err
+    assert "state.model.w[1] (a object) is neither a tensor nor a plain value" in err and "this run keeps none" in err
+    assert [e.episode for e in recorder.episodes] == [0, 1, 2] and not list(tmp_path.glob("*.part"))
