@@ -12,13 +12,50 @@ import io
 import json
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
-from mbrl_mujoco.profiles import VARIANTS
-from mbrl_mujoco.models import LEARNT_MODELS, model_label as class_label
-from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION, CellSummary
+from mbrl_mujoco.machine import NOT_RECORDED
+from mbrl_mujoco.names import VARIANTS
+
+if TYPE_CHECKING:
+    from mbrl_mujoco.statistics import CellSummary
+
+# The statistics and the model registry (torch) are imported inside the functions that need them: `table --help`
+# imports this module for FORMATS and SECTIONS.
 
 FORMATS = ("markdown", "latex", "csv", "json")
+
+SECTIONS = {
+    "returns": "the paper's Table 1 layout: mean return ± standard error per model and task",
+    "seeds": "standard error over the per-seed means and their 95 % bootstrap interval",
+    "sample-efficiency": "episodes before the seed mean reaches 80 % of the way from random to the oracle",
+    "robustness": "seed-to-seed standard deviation of the per-seed means",
+    "compute": "wall-clock per cell and its ratio to det_nn",
+    "time-split": "seconds per episode in planning / training / simulation / diagnostics",
+    "platform": "where each cell's runs computed: CPU, vector extensions, BLAS, threads (runs that recorded it)",
+    "diagnostics": "the models' prediction error, NLL and calibration",
+    "diagnostics-vs-return": "each diagnostic's rank correlation with the return (Spearman, Kendall), per task",
+    "aggregate": "IQM and mean over tasks of the oracle-normalised scores (two tasks or more)",
+    "improvement": "probability that one model's seed beats another's (two tasks or more)",
+}
+"""`table --section NAME`: the parts of the output, in the order printed (name → what it holds)."""
+
+_KEY_COLUMNS = ("profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
+"""The CSV and JSON columns that say which cell a record is, kept in every section."""
+_SECTION_COLUMNS = {
+    "returns": ("mean", "se", "best"),
+    "seeds": ("se_seed", "ci_low", "ci_high"),
+    "sample-efficiency": ("episodes_to_threshold", "threshold_fraction", "random_return", "oracle_return"),
+    "robustness": ("robustness",),
+    "compute": ("wall_s", "wall_rel_det_nn", "wall_per_episode_s"),
+    "time-split": ("time_",),
+    "platform": ("platforms",),
+    "diagnostics": ("diag_",),
+    "diagnostics-vs-return": (),
+    "aggregate": ("aggregate_",),
+    "improvement": ("p_improvement_over_",),
+}
+"""Per section, its CSV and JSON columns: those names, or (ending in '_') every column starting with it."""
 
 MODEL_LABELS = {
     "det_nn": "Deterministic NN",
@@ -61,6 +98,8 @@ STATISTIC = (
 
 def model_label(name: str) -> str:
     """The model's label: this table's for a built-in, else the one its class carries (a plugin's `label`)."""
+    from mbrl_mujoco.models import model_label as class_label
+
     return MODEL_LABELS.get(name) or class_label(name)
 
 
@@ -82,6 +121,7 @@ class Table:
     """One rendered-independent table: a title, a note, column keys (tasks), rows ((model, variant)) of cell texts.
 
     `cells[(row, env)]` is (text, bold); the text uses `±` and `×`, which each format renders its own way.
+    `section` is its part of the output (a key of SECTIONS; '' for the comparison with the paper).
     """
 
     title: str
@@ -89,6 +129,7 @@ class Table:
     rows: list[Row]
     envs: list[str]
     cells: dict[tuple[Row, str], tuple[str, bool]]
+    section: str = ""
 
 
 PAPER_TABLE1 = {
@@ -153,6 +194,8 @@ def _reference_wall(walls: dict[tuple[str, str], float], cell: CellSummary) -> f
 
 def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     """Every table of one (profile, backend) group, in the order they are shown."""
+    from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION
+
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = ordered_rows(cells)
     by_key = {(c.row, c.env): c for c in cells}
@@ -160,9 +203,9 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     profile, backend = cells[0].profile, cells[0].backend
     where = f"profile {profile}, backend {backend}"
 
-    def table(title: str, note: str, text: Callable[[CellSummary], str], bold: set | None = None) -> Table:
+    def table(section: str, title: str, note: str, text: Callable[[CellSummary], str], bold: set | None = None) -> Table:
         return Table(title=f"{title} ({where})", note=note, rows=rows, envs=envs,
-                     cells={key: (text(c), key in (bold or ())) for key, c in by_key.items()})
+                     cells={key: (text(c), key in (bold or ())) for key, c in by_key.items()}, section=section)
 
     walls = det_nn_walls(cells)
     first: dict[str, CellSummary] = {}
@@ -170,32 +213,108 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
         first.setdefault(c.env, c)
     fraction = round(SAMPLE_EFFICIENCY_FRACTION * 100)
     tables = [
-        table("Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
+        table("returns", "Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
               + ", ".join(f"{task_label(e)} {c.n_episodes}×{c.n_seeds}" for e, c in first.items()),
               lambda c: _mean_se(c, cells), best),
-        table("Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
+        table("seeds", "Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
               "percentile bootstrap interval of their mean (scipy.stats.bootstrap, 10000 resamples)",
               lambda c: f"± {_num(c.se_seed)} [{_num(c.ci_low)}, {_num(c.ci_high)}]"),
-        table("Sample efficiency", f"episodes before the seed-mean return first reaches {fraction} % of the way "
+        # "episodes before" it is also the index of the episode that reaches it, as the store, the curves and
+        # --record-episodes count (from 0, the random episode); the published tables keep this wording.
+        table("sample-efficiency", "Sample efficiency", f"episodes before the seed-mean return first reaches {fraction} % of the way "
               "from the random policy (mean of episode 0 over all models and seeds) to the oracle (its mean over "
               "episodes 1 onward); — when never reached or without an oracle run",
               lambda c: "—" if c.episodes_to_threshold is None else str(c.episodes_to_threshold)),
-        table("Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
+        table("robustness", "Robustness", "seed-to-seed standard deviation of the per-seed mean returns (ddof=1); lower is more "
               "robust", lambda c: _num(c.robustness)),
-        table("Compute time", "wall-clock of the whole cell (its seeds run together; the sum over its runs, marked "
+        table("compute", "Compute time", "wall-clock of the whole cell (its seeds run together; the sum over its runs, marked "
               "'in N runs', where its seeds ran separately) and relative to det_nn on the same task (of the same "
               "variant where it ran)",
               lambda c: _wall(c.wall, _reference_wall(walls, c), len(c.run_ids))),
-        table("Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
+        table("time-split", "Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
               lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True) for k in TIME_PARTS)),
     ]
+    if any(p != NOT_RECORDED for c in cells for p in c.platforms):
+        tables.append(platform_table(cells, table))
     present = {name for c in cells for name in c.diagnostics}
     for name, (title, note) in DIAGNOSTIC_TABLES.items():
         if name in present:
-            tables.append(table(f"Model diagnostics: {title}", f"{note}; measured on each episode before training "
+            tables.append(table("diagnostics", f"Model diagnostics: {title}", f"{note}; measured on each episode before training "
                                 "on it, mean over episodes 1 onward and seeds; — where the model reports no variance",
                                 lambda c, n=name: _num(c.diagnostics.get(n, math.nan), sig=True)))
-    return tables + aggregate_tables(cells)
+    return tables + trust_tables(cells) + aggregate_tables(cells)
+
+
+def platform_table(cells: Sequence[CellSummary], table: Callable[..., Table]) -> Table:
+    """Where each cell computed, as P1, P2, … with the platforms (`machine.describe`) named in the note."""
+    names = {p: f"P{i}" for i, p in enumerate(dict.fromkeys(p for c in cells for p in c.platforms if p != NOT_RECORDED), 1)}
+    legend = "; ".join(f"{name} = {p}" for p, name in names.items())
+    return table("platform", "Platform", f"where the cell's runs computed (CPU [vector extensions]; torch's BLAS, kernels and "
+                 f"threads): {legend}; — for runs stored before platforms were recorded",
+                 lambda c: ", ".join(names.get(p, "—") for p in c.platforms))
+
+
+TRUST_NOTE = (
+    "rank correlation of the diagnostic's score (higher should be better: {score}) with the return, over points "
+    "= (cell, seed): a seed's mean return over all episodes against its median diagnostic over episodes 1 onward; "
+    "Spearman's ρ and Kendall's τ-b, [95 % percentile interval] from {resamples} bootstrap resamples of the points; "
+    "per task over every cell of the task ('{all_models}') or a model's own variants; '{all_tasks}': the mean of "
+    "the per-task coefficients, resampled within each task; (points); — under {min_points} points"
+)
+SCORE_TEXT = {"one_step_mse": "minus the one-step error", "open_loop_mse": "minus the open-loop error",
+              "nll": "minus the NLL", "coverage_95": "minus |95 % coverage − 0.95|"}
+
+
+def trust_tables(cells: Sequence[CellSummary]) -> list[Table]:
+    """'Diagnostics against return' per diagnostic (`trust.diagnostics_against_return`): rows all models, then
+    each model; columns the tasks and all tasks."""
+    from mbrl_mujoco.trust import ALL_MODELS, ALL_TASKS, MIN_POINTS, RESAMPLES, diagnostics_against_return
+
+    profile, backend = cells[0].profile, cells[0].backend
+    tables = []
+    for diagnostic, correlations in diagnostics_against_return(cells, reference=REFERENCE_MODELS).items():
+        models = list(dict.fromkeys(model for model, _ in correlations))
+        envs = [e for e in dict.fromkeys(c.env for c in cells) if any(e == env for _, env in correlations)]
+        tables.append(Table(
+            title=f"Diagnostics against return: {DIAGNOSTIC_TABLES[diagnostic][0]} (profile {profile}, backend {backend})",
+            note=TRUST_NOTE.format(score=SCORE_TEXT[diagnostic], resamples=RESAMPLES, all_models=ALL_MODELS,
+                                   all_tasks=ALL_TASKS, min_points=MIN_POINTS),
+            rows=[(model, "") for model in models], envs=[*envs, ALL_TASKS],
+            cells={((model, ""), env): (_correlation(c), False) for (model, env), c in correlations.items()},
+            section=TRUST_SECTION))
+    return tables
+
+
+def _correlation(c) -> str:
+    if math.isnan(c.spearman):
+        return f"— ({c.n})"
+    return (f"ρ {c.spearman:.2f} [{c.spearman_low:.2f}, {c.spearman_high:.2f}], "
+            f"τ {c.kendall:.2f} [{c.kendall_low:.2f}, {c.kendall_high:.2f}] ({c.n})")
+
+
+TRUST_SECTION = "diagnostics-vs-return"
+
+
+def _trust_section(cells: Sequence[CellSummary]) -> list[dict]:
+    if not (rows := trust_records(cells)):
+        raise ValueError(f"these runs give no {TRUST_SECTION!r} table ({SECTIONS[TRUST_SECTION]})")
+    return rows
+
+
+def trust_records(cells: Sequence[CellSummary]) -> list[dict]:
+    """The coefficients of `trust_tables`, one record per (profile, backend, diagnostic, model, task)."""
+    from dataclasses import asdict
+
+    from mbrl_mujoco.trust import diagnostics_against_return
+
+    out = []
+    for (profile, backend), group in group_cells(cells).items():
+        for diagnostic, correlations in diagnostics_against_return(group, reference=REFERENCE_MODELS).items():
+            for (model, task), c in correlations.items():
+                record = {"profile": profile, "backend": backend, "diagnostic": diagnostic, "model": model,
+                          "task": task, **asdict(c)}
+                out.append({k: _finite_or_none(v) for k, v in record.items()})
+    return out
 
 
 AGGREGATE_NOTE = (
@@ -243,14 +362,14 @@ def aggregate_tables(cells: Sequence[CellSummary]) -> list[Table]:
     return [
         Table(title=f"Aggregate over tasks ({where})",
               note=note + "; highest IQM in bold, among the rows counted on the most tasks", rows=rows,
-              envs=columns, cells=cells_out),
+              envs=columns, cells=cells_out, section="aggregate"),
         Table(title=f"Probability of improvement ({where})",
               note="P(X > Y) of row X over column Y: the mean over the tasks both ran of the probability that a "
                    "random seed of X scores above a random seed of Y (ties count 1/2; the Mann-Whitney U over n m), on the "
                    "normalised scores, [95 % percentile interval] from a stratified bootstrap resampling each row's "
                    f"seeds within each task ({agg.n_resamples} resamples); P(X > Y) + P(Y > X) = 1; "
                    "(N tasks) where fewer tasks than the rows ran are shared",
-              rows=rows, envs=labels, cells=improvement),
+              rows=rows, envs=labels, cells=improvement, section="improvement"),
     ]
 
 
@@ -312,6 +431,8 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
     the paper profile, 'as profiled' on another) and for each named bundle that ran (VARIANTS: 'ours'), then the
     paper's. Other variants (single-choice ablations) are rows of the other tables, not columns here. A rank needs all five
     models of the variant on the task with all its seeds; else it is —."""
+    from mbrl_mujoco.models import LEARNT_MODELS
+
     envs = [e for e in dict.fromkeys(c.env for c in cells) if e in PAPER_TABLE1]
     ran = {c.model for c in cells}
     models = [m for m in (*LEARNT_MODELS, *REFERENCE_MODELS) if m in PAPER_MODELS or m in ran]
@@ -399,22 +520,53 @@ def _seconds(seconds: float) -> str:
 # -- formats -------------------------------------------------------------------------------------------------------
 
 
-def render(cells: Sequence[CellSummary], fmt: str, *, against_paper: bool = False) -> str:
-    """All tables of `cells` in format `fmt` (one of FORMATS); with `against_paper` (markdown or LaTeX) only the
-    comparison with the paper's Table 1 (`paper_comparison`)."""
+def render(cells: Sequence[CellSummary], fmt: str, *, against_paper: bool = False, section: str | None = None) -> str:
+    """All tables of `cells` in format `fmt` (one of FORMATS), the paper's Table 1 layout ('returns') of every
+    (profile, backend) group first, then each group's other tables; with `section` (a key of SECTIONS) only that
+    part, in any format; with `against_paper` (markdown or LaTeX) only the comparison with the paper's Table 1
+    (`paper_comparison`)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown table format {fmt!r}; valid formats: {', '.join(FORMATS)}")
+    if section is not None and section not in SECTIONS:
+        raise ValueError(f"unknown section {section!r}; valid sections: {', '.join(SECTIONS)}")
     if not cells:
         raise ValueError("no finished runs to tabulate")
     if against_paper and fmt not in ("markdown", "latex"):
         raise ValueError(f"the comparison with the paper is a markdown or latex table, not {fmt}")
+    if against_paper and section is not None:
+        raise ValueError("--against-paper is a comparison of its own; give it or --section, not both")
     if fmt == "csv":
-        return render_csv(cells)
+        return render_csv(cells, section=section)
     if fmt == "json":
-        return render_json(cells)
+        return render_json(cells, section=section)
     render_one = render_markdown if fmt == "markdown" else render_latex
-    tables = paper_comparison if against_paper else build_tables
-    return "\n".join(render_one(t) for group in group_cells(cells).values() for t in tables(group))
+    if against_paper:
+        return "\n".join(render_one(t) for group in group_cells(cells).values() for t in paper_comparison(group))
+    tables = [t for group in group_cells(cells).values() for t in build_tables(group)]
+    if section is not None:
+        tables = [t for t in tables if t.section == section]
+        if not tables:
+            raise ValueError(f"these runs give no {section!r} table ({SECTIONS[section]})")
+    else:  # the headline first, before the other tables scroll it away
+        tables = [t for t in tables if t.section == "returns"] + [t for t in tables if t.section != "returns"]
+    return "\n".join(render_one(t) for t in tables)
+
+
+def _in_section(column: str, section: str) -> bool:
+    return any(column.startswith(name) if name.endswith("_") else column == name for name in _SECTION_COLUMNS[section])
+
+
+def _section_records(rows: list[dict], section: str) -> list[dict]:
+    """`rows` cut to the key columns and `section`'s columns; a row with none of them measured is left out (the
+    oracle in the aggregate, a model without the diagnostic)."""
+    out = []
+    for row in rows:
+        values = {k: v for k, v in row.items() if _in_section(k, section)}
+        if any(v is not None for v in values.values()):
+            out.append({**{k: row[k] for k in _KEY_COLUMNS if k in row}, **values})
+    if not out:
+        raise ValueError(f"these runs give no {section!r} table ({SECTIONS[section]})")
+    return out
 
 
 def render_markdown(table: Table) -> str:
@@ -469,6 +621,8 @@ def _latex_text(text: str) -> str:
 
 def records(cells: Sequence[CellSummary]) -> list[dict]:
     """One flat record per (profile, backend, task, model), every statistic in full precision (NaN as None)."""
+    from mbrl_mujoco.statistics import SAMPLE_EFFICIENCY_FRACTION
+
     out = []
     for group in group_cells(cells).values():
         best = best_models(group)
@@ -484,7 +638,7 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
                 "episodes_to_threshold": c.episodes_to_threshold, "threshold_fraction": SAMPLE_EFFICIENCY_FRACTION,
                 "random_return": c.random_return, "oracle_return": c.oracle_return,
                 "wall_s": c.wall, "wall_rel_det_nn": c.wall / reference if reference else None,
-                "wall_per_episode_s": c.wall_per_episode,
+                "wall_per_episode_s": c.wall_per_episode, "platforms": list(c.platforms),
                 **{f"time_{k}_s": c.timing.get(k) for k in TIME_PARTS},
                 **{f"diag_{k}": v for k, v in c.diagnostics.items()},
             }
@@ -498,12 +652,19 @@ def _finite_or_none(value):
     return value
 
 
-def render_csv(cells: Sequence[CellSummary]) -> str:
+def render_csv(cells: Sequence[CellSummary], *, section: str | None = None) -> str:
     """`records` as CSV, one line per cell; the aggregate over tasks of the cell's row (`_aggregate_columns`) in
-    columns after the cell's own (empty for the oracle and for a group of one task)."""
-    extra = _aggregate_columns(cells)
-    rows = [{**row, **extra.get((row["profile"], row["backend"], row["task"], row["model"], row["variant"]), {})}
-            for row in records(cells)]
+    columns after the cell's own (empty for the oracle and for a group of one task). With `section`, the key
+    columns and that section's (`_section_records`); 'diagnostics-vs-return' is a line per coefficient
+    (`trust_records`)."""
+    if section == TRUST_SECTION:
+        rows = _trust_section(cells)
+    else:
+        extra = _aggregate_columns(cells)
+        rows = [{**row, **extra.get((row["profile"], row["backend"], row["task"], row["model"], row["variant"]), {})}
+                for row in records(cells)]
+    if section not in (None, TRUST_SECTION):
+        rows = _section_records(rows, section)
     columns = list(dict.fromkeys(k for row in rows for k in row))
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
@@ -517,8 +678,24 @@ def _csv_value(value):
     return repr(value) if isinstance(value, float) else value
 
 
-def render_json(cells: Sequence[CellSummary]) -> str:
-    """The statistic, `cells` (`records`), and `aggregate` (`aggregate_records`, one entry per group of at least two
-    tasks)."""
-    return json.dumps({"statistic": STATISTIC, "cells": records(cells), "aggregate": aggregate_records(cells)},
-                      indent=2) + "\n"
+def render_json(cells: Sequence[CellSummary], *, section: str | None = None) -> str:
+    """The statistic, `cells` (`records`), `aggregate` (`aggregate_records`, one entry per group of at least two
+    tasks) and `diagnostics_against_return` (`trust_records`). With `section`: {"section": NAME, "cells": the records
+    cut to it (`_section_records`)}, the statistic beside the returns; for 'aggregate' and 'improvement',
+    {"section": NAME, "aggregate": the records with their `rows` or their `improvement` alone}; for
+    'diagnostics-vs-return', {"section": NAME, "diagnostics_against_return": its records}."""
+    if section is None:
+        out = {"statistic": STATISTIC, "cells": records(cells), "aggregate": aggregate_records(cells),
+               "diagnostics_against_return": trust_records(cells)}
+    elif section == TRUST_SECTION:
+        out = {"section": section, "diagnostics_against_return": _trust_section(cells)}
+    elif section in ("aggregate", "improvement"):
+        drop = "improvement" if section == "aggregate" else "rows"
+        groups = [{k: v for k, v in record.items() if k != drop} for record in aggregate_records(cells)]
+        if not groups:
+            raise ValueError(f"these runs give no {section!r} table ({SECTIONS[section]})")
+        out = {"section": section, "aggregate": groups}
+    else:
+        out = {"section": section, **({"statistic": STATISTIC} if section == "returns" else {}),
+               "cells": _section_records(records(cells), section)}
+    return json.dumps(out, indent=2) + "\n"

@@ -5,14 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from importlib import import_module
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS, PLANNER_HELP, VARIANT_HELP, positive_int, seed_list, with_planner
 from mbrl_mujoco.config import DEVICES, PROFILES
-from mbrl_mujoco.profiles import VARIANTS
-from mbrl_mujoco.sim import BACKENDS
+from mbrl_mujoco.names import BACKENDS, VARIANTS
 
 HELP = "run the benchmark grid (tasks × models) into a results store; re-running resumes where it stopped"
 
@@ -97,11 +95,9 @@ def load_runner(spec: str | None, results: Path, *, ray: bool) -> Callable:
         if folder.exists() and not folder.is_dir():
             raise ValueError(f"{folder} is not a folder, and bench keeps its checkpoints there; move it away")
         return CheckpointedRunner(folder)
-    module, _, name = spec.partition(":")
-    try:
-        return getattr(import_module(module), name)
-    except (ImportError, AttributeError, ValueError) as err:
-        raise ValueError(f"--cell-runner {spec!r} cannot be loaded ({err}); give MODULE:FUNCTION") from None
+    from mbrl_mujoco.plugins import import_target
+
+    return import_target(spec, label=f"--cell-runner {spec!r}")
 
 
 def config_resolver(args: argparse.Namespace, overrides: dict[str, str]) -> Callable[[str, str], Any]:
