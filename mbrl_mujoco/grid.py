@@ -13,6 +13,7 @@ again, in the transaction that creates its new run. The cell then runs again fro
 from __future__ import annotations
 
 import abc
+import errno
 import multiprocessing as mp
 import os
 import queue as queue_module
@@ -26,7 +27,8 @@ from typing import Any, Callable, Iterable, Sequence
 
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 from mbrl_mujoco.machine import platform_info
-from mbrl_mujoco.results import CellTaken, ResultsStore, StoreError, StoreWriter, error_text, writer_is_alive
+from mbrl_mujoco.results import (CellTaken, ResultsStore, StoreError, StoreWriteError, StoreWriter, error_text,
+                                 writer_is_alive)
 
 CellRunner = Callable[[Any, list], None]
 """`runner(config, observers)`: runs one cell, reporting to the observers (the loop's `run_cell`)."""
@@ -112,7 +114,8 @@ class Message:
 
     `start` carries the worker's platform (`machine.platform_info`, its own threads and, under Ray, its own
     machine); `episode` the EpisodeEvent (with `timing["wall"]` measured in the worker); `end` the error text
-    (None when the cell finished).
+    (None when the cell finished) and, for a failure that every cell would meet (a full disk), `stop`: why the
+    whole grid stops.
     """
 
     index: int
@@ -120,14 +123,16 @@ class Message:
     event: EpisodeEvent | None = None
     error: str | None = None
     platform: dict[str, Any] | None = None
+    stop: str | None = None
     time: float = field(default_factory=time.time)
 
 
 class _Forwarder(BaseObserver):
     """The observer a worker hands to the runner: forwards each event to the driver through `put`."""
 
-    def __init__(self, index: int, put: Callable[[Message], None]):
+    def __init__(self, index: int, put: Callable[[Message], None], label: str = ""):
         self.index = index
+        self.label = label
         self.put = put
         self.started = False
         self.ended = False
@@ -153,13 +158,13 @@ class _Forwarder(BaseObserver):
         self.on_run_start()
         if not self.ended:
             self.ended = True
-            self.put(Message(self.index, "end", error=error_text(error)))
+            self.put(Message(self.index, "end", error=error_text(error), stop=grid_stop(error, self.label)))
 
 
 def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message], None]) -> None:
     """Run one cell in this process, forwarding its events; a failure is reported (and recorded), never raised,
     but for Ctrl-C and a store that refuses a write (the driver's own failure, when the cell runs inline)."""
-    forwarder = _Forwarder(index, put)
+    forwarder = _Forwarder(index, put, cell.label)
     forwarder.on_run_start()
     try:
         runner(cell.config, [forwarder])
@@ -169,6 +174,16 @@ def run_one(index: int, cell: Cell, runner: CellRunner, put: Callable[[Message],
         forwarder.on_run_end(err)
     else:
         forwarder.on_run_end(None)
+
+
+def grid_stop(error: BaseException | None, label: str) -> str | None:
+    """Why the grid must stop after `error` ended the cell `label`, or None when only that cell failed: a full
+    disk (a checkpoint that could not be written) would fail every cell after it the same way."""
+    if isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT):
+        where = f" ({error.filename})" if error.filename else ""
+        return (f"{label}: a checkpoint could not be written{where}: the disk is full ({error.strerror}); free some "
+                "space and run the same command again; the episodes stored so far are intact")
+    return None
 
 
 def default_runner(config: Any, observers: list) -> None:
@@ -181,28 +196,38 @@ def default_runner(config: Any, observers: list) -> None:
 @dataclass(frozen=True)
 class CheckpointedRunner:
     """The real cell runner with a checkpoint per run in `folder` (bench: beside the store), so that a cell that a
-    killed bench left half done goes on after its last finished episode (`loop.Checkpoint`). The file is named by
-    the configuration's hash, and resumes only under the same code revision."""
+    killed bench left half done goes on after its last finished episode (`loop.Checkpoint`). The files are named by
+    the configuration's hash, and resume only under the same code revision and only as `records` (the store's
+    `checkpoint_records`, read as the grid starts) has them: the episodes and SHA-256 stored with the episode
+    each was saved after. A checkpoint the store does not vouch for is set aside, and its cell starts over."""
 
     folder: Path
+    records: dict[str, tuple[int, str]] = field(default_factory=dict)
 
     def __call__(self, config: Any, observers: list) -> None:
         from mbrl_mujoco.loop import run_cell
 
-        run_cell(config, observers, self.checkpoint(config))
+        checkpoint = self.checkpoint(config)
+        old = self.folder / f"{checkpoint.name}.pkl"
+        if old.exists():  # an earlier release's pickle: never read, since unpickling it could run any code
+            checkpoint.set_aside(old, "it is a pickle of an earlier release, which is never read (it could run code)")
+        run_cell(config, observers, checkpoint)
 
     def checkpoint(self, config: Any):
         """The `loop.Checkpoint` of the run of `config`."""
         from mbrl_mujoco.config import config_to_dict
-        from mbrl_mujoco.loop import Checkpoint
+        from mbrl_mujoco.loop import Checkpoint, CheckpointRecord
         from mbrl_mujoco.results import git_revision, hash_config
 
         digest = hash_config(config_to_dict(config))
-        return Checkpoint(self.folder / f"{digest}.pkl", f"{digest}@{git_revision()}")
+        record = self.records.get(digest)
+        return Checkpoint(self.folder / digest, f"{digest}@{git_revision()}",
+                          record=None if record is None else CheckpointRecord(*record), checked=True)
 
     def resumes_at(self, config: Any) -> int:
-        """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one."""
-        state = self.checkpoint(config).load()
+        """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one (or
+        with one that fails a check, which the cell itself will then set aside)."""
+        state = self.checkpoint(config).load(set_aside=False)
         return 0 if state is None else state["episodes"]
 
 
@@ -663,6 +688,8 @@ class Driver:
             outcome.status = "failed" if message.error is not None else "done"
             outcome.error = message.error
             outcome.seconds = time.perf_counter() - self._started.pop(index)
+            if message.stop is not None:
+                raise StoreWriteError(message.stop)  # as a write the store refused: the grid stops here
             if self.progress:
                 self.progress.cell_ended(cell, outcome)
         else:

@@ -122,6 +122,7 @@ def describe(info: dict[str, Any] | None) -> str:
         return NOT_RECORDED
     torch_ = info.get("torch", {})
     extensions = ", ".join(info.get("cpu_flags", [])) or "no vector extensions recorded"
-    env = "".join(f", {k}={v}" for k, v in info.get("environment", {}).items())
+    # sorted: a stored platform is canonical JSON, this process's own lists its variables as they were set
+    env = "".join(f", {k}={v}" for k, v in sorted(info.get("environment", {}).items()))
     return (f"{info.get('cpu', '?')} [{extensions}]; torch {torch_.get('blas', '?')}, "
             f"{torch_.get('cpu_capability', '?')} kernels, {torch_.get('threads', '?')} threads{env}")

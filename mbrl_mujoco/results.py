@@ -13,13 +13,15 @@ Schema (version `SCHEMA_VERSION`, kept in `PRAGMA user_version`; `PRAGMA applica
          time_planning, time_training, time_simulation, time_wall, platform_json, checksum)
     episodes(run_id, seed, episode, return, wall_s, timing_json, diagnostics_json, checksum)
         PRIMARY KEY (run_id, seed, episode)
+    checkpoints(name PRIMARY KEY, episodes, sha256, checksum)   (what each checkpoint beside the store holds)
 
 Every row carries a checksum of its other columns (`row_checksum`), checked whenever it is read, and SQLite's
-integrity check runs on every opening: a damaged file (a flipped bit, a tampered value) is refused with an error
-naming it, never read as a different result. `platform_json` is the machine the run computed on
-(`machine.platform_info`: CPU, vector extensions, BLAS, threads). Older versions (1: no checksums, no
-'interrupted'; 2: no platform) are read as they are and upgraded in one transaction the first time they are opened
-for writing.
+integrity check runs on every opening: a damaged file (a flipped bit, a torn page, a value changed by accident) is
+refused with an error naming it, never read as a different result. The checksum has no key and a store of
+version 1 has none: they guard against accidents and damage, not against a person who may write the file.
+`platform_json` is the machine the run computed on (`machine.platform_info`: CPU, vector extensions, BLAS,
+threads). Older versions (1: no checksums, no 'interrupted'; 2: no platform; 3: no table `checkpoints`) are read
+as they are and upgraded in one transaction the first time they are opened for writing.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ import math
 import os
 import socket
 import sqlite3
+import stat
 import subprocess
+import sys
 import tempfile
 import time
 import traceback
@@ -47,8 +51,8 @@ from mbrl_mujoco.config import IDENTITY_EXEMPT, canonical_json, config_from_dict
 from mbrl_mujoco.events import BaseObserver, EpisodeEvent
 from mbrl_mujoco.machine import platform_info
 
-SCHEMA_VERSION = 3
-READABLE_VERSIONS = (1, 2, 3)
+SCHEMA_VERSION = 4
+READABLE_VERSIONS = (1, 2, 3, 4)
 """Schema versions this release reads; a writable opening upgrades an older one to SCHEMA_VERSION."""
 APPLICATION_ID = 0x4D42524C  # "MBRL": tells our stores apart from any other SQLite file
 STATUSES = ("running", "done", "failed", "interrupted")
@@ -101,6 +105,16 @@ CREATE TABLE episodes (
 );
 """
 
+_CHECKPOINTS_SCHEMA = """
+CREATE TABLE checkpoints (
+    name TEXT PRIMARY KEY,
+    episodes INTEGER NOT NULL,
+    sha256 TEXT NOT NULL,
+    checksum TEXT
+);
+"""
+"""Version 4: what each checkpoint beside the store holds, recorded with the episode it was saved after."""
+
 
 @contextlib.contextmanager
 def transaction(conn: sqlite3.Connection):
@@ -122,10 +136,14 @@ COLUMNS = {
              "versions_json", "git_rev", "device", "host", "pid", "status", "error", "started_at", "finished_at",
              "time_planning", "time_training", "time_simulation", "time_wall", "platform_json"),
     "episodes": ("run_id", "seed", "episode", "return", "wall_s", "timing_json", "diagnostics_json"),
+    "checkpoints": ("name", "episodes", "sha256"),
 }
 """The columns of each table of the schema, checked on opening."""
 ADDED_IN = {"platform_json": 3}
 """Columns added after version 1, with the version that added them."""
+TABLES = {1: ("runs", "episodes"), 2: ("runs", "episodes"), 3: ("runs", "episodes"),
+          4: ("runs", "episodes", "checkpoints")}
+"""The tables of each schema version."""
 
 
 def columns(table: str, version: int) -> tuple[str, ...]:
@@ -155,6 +173,57 @@ def row_checksum(values: Iterable[Any]) -> str:
     """What a row stores in its `checksum` column: BLAKE2b (64 bits) of the `repr` of its other values, in
     `COLUMNS` order (exact for floats, and telling text from the bytes a damaged file may hold instead)."""
     return hashlib.blake2b(repr(tuple(values)).encode(), digest_size=8).hexdigest()
+
+
+LOCK_TIMEOUT_S = 30.0
+"""How long an opening or a write waits for another process's lock on the store."""
+
+
+def _is_lock(err: Exception) -> bool:
+    return getattr(err, "sqlite_errorname", "") in ("SQLITE_BUSY", "SQLITE_LOCKED")
+
+
+def _locked(path: Path, err: Exception) -> str:
+    return (f"results store {path} is locked: another process held its lock for more than {LOCK_TIMEOUT_S:g} s "
+            f"({err}); run the same command again once it is done")
+
+
+RESERVED_NAME_BYTES = len("-journal")
+"""What a store's name must leave below its file system's limit for SQLite's files beside it (-journal, -wal)."""
+
+
+def check_store_path(path: str | os.PathLike, *, reserve: int = 0) -> Path:
+    """`path` as a Path once it can name a results store; else StoreError in one line: an empty path, an SQLite URI
+    or ':memory:' (SQLite would open something else than the file, unchecked), a name too long for its file system
+    (with RESERVED_NAME_BYTES and `reserve` more bytes for the names derived from it), or something there that is
+    not a regular file or a folder (a FIFO, a device, a socket). A missing file is fine: it is created."""
+    text = os.fspath(path)
+    if not text:
+        raise StoreError("the results store's path is empty; give a file path such as results/results.db")
+    if text.startswith("file:") or text == ":memory:":
+        raise StoreError(f"results store {text!r} would be read by SQLite as a URI or an in-memory database, not "
+                         f"as a file; give a file path (./{text} for a file of that very name)")
+    path = Path(text)
+    try:
+        limit = os.pathconf(path.parent if path.parent.is_dir() else ".", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    size = len(os.fsencode(path.name))
+    if size + RESERVED_NAME_BYTES + reserve > limit:
+        raise StoreError(f"results store {text[:60]}…: its name is {size} bytes, and its file system allows "
+                         f"{limit - RESERVED_NAME_BYTES - reserve} (of {limit}, the rest for the files beside it); "
+                         "give a shorter name")
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return path
+    except OSError as err:
+        raise StoreError(f"results store {text}: {err.strerror or err}") from None
+    kinds = {stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device",
+             stat.S_IFSOCK: "a socket"}
+    if stat.S_IFMT(mode) in kinds:
+        raise StoreError(f"results store {text} is {kinds[stat.S_IFMT(mode)]}, not a file; give a file path")
+    return path
 
 
 def _write_failure(err: Exception) -> str:
@@ -288,8 +357,10 @@ class ResultsStore:
     """
 
     def __init__(self, path: str | os.PathLike, *, readonly: bool = False):
-        self.path = Path(path)
+        self.path = check_store_path(path)
         self.readonly = readonly
+        self._replaced_later: dict[int, set[int]] = {}
+        """Run id → the finished runs it replaces, deleted with its first episode (`start_run`)."""
         self._conn = self._open()
 
     # -- opening ------------------------------------------------------------------------------------------------
@@ -304,6 +375,7 @@ class ResultsStore:
                 raise StoreError(f"results store {path} does not exist (run `mbrl-mujoco bench` or `run` first)")
             if path.stat().st_size == 0:
                 raise StoreError(f"results store {path} is an empty file, not a results store")
+            _check_header(path)  # SQLite reads a file shorter than its header as an empty database
             conn = self._connect(f"{path.resolve().as_uri()}?mode=ro")
             self._check(conn)
             return conn
@@ -318,15 +390,15 @@ class ResultsStore:
                 raise StoreError(f"results store {path} is an empty file, not a results store; remove it or pick another path")
             # Check the header before connecting writably, so that a foreign file is never touched.
             _check_header(path)
-            conn = self._connect(str(path))
+            conn = self._connect(path.resolve().as_uri())
             self._check(conn)
         else:
             if (why := write_error(folder)) is not None:
                 raise StoreError(f"cannot create results store {path}: folder {folder} is not writable ({why})")
-            conn = self._connect(str(path))
+            conn = self._connect(path.resolve().as_uri())
             try:
                 # One script in one transaction (executescript commits whatever is open before it runs).
-                conn.executescript(f"BEGIN; {_SCHEMA} PRAGMA application_id = {APPLICATION_ID};"
+                conn.executescript(f"BEGIN; {_SCHEMA} {_CHECKPOINTS_SCHEMA} PRAGMA application_id = {APPLICATION_ID};"
                                    f" PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;")
             except sqlite3.Error as err:
                 conn.close()
@@ -341,7 +413,9 @@ class ResultsStore:
 
     def _connect(self, target: str) -> sqlite3.Connection:
         try:
-            conn = sqlite3.connect(target, uri=target.startswith("file:"), timeout=30.0, isolation_level=None)
+            # Always a URI of our making (`as_uri` escapes '?' and '#'), so that no name is read as SQLite's options
+            # or as ':memory:'.
+            conn = sqlite3.connect(target, uri=True, timeout=LOCK_TIMEOUT_S, isolation_level=None)
             conn.row_factory = sqlite3.Row
             conn.execute("PRAGMA foreign_keys = ON")
         except sqlite3.Error as err:
@@ -355,6 +429,8 @@ class ResultsStore:
             tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         except DAMAGE as err:
             conn.close()
+            if _is_lock(err):
+                raise StoreError(_locked(self.path, err)) from err
             raise StoreError(f"{self.path} is not a results store (corrupt or not SQLite: {err})") from err
         if app_id != APPLICATION_ID or not {"runs", "episodes"} <= tables:
             conn.close()
@@ -367,7 +443,7 @@ class ResultsStore:
                 "a new store"
             )
         try:
-            for table in COLUMNS:
+            for table in TABLES[version]:
                 have = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
                 expected = columns(table, version) + (("checksum",) if version >= 2 else ())
                 if missing := [c for c in expected if c not in have]:
@@ -375,6 +451,9 @@ class ResultsStore:
                                      f"{', '.join(missing)}; restore the file from a copy")
             verdict = [row[0] for row in conn.execute("PRAGMA integrity_check")]
         except DAMAGE as err:
+            if _is_lock(err):
+                conn.close()
+                raise StoreError(_locked(self.path, err)) from err
             verdict = [str(err)]
         except StoreError:
             conn.close()
@@ -392,26 +471,29 @@ class ResultsStore:
                 raise
 
     def _upgrade(self, conn: sqlite3.Connection) -> None:
-        """An older version to SCHEMA_VERSION in one transaction: both tables rebuilt (SQLite cannot change a
-        CHECK constraint in place: version 1 lacks 'interrupted') with the columns added since empty, and every
-        row's checksum made anew; run ids and their sequence are kept."""
+        """An older version to SCHEMA_VERSION in one transaction. Before 3: both tables rebuilt (SQLite cannot
+        change a CHECK constraint in place: version 1 lacks 'interrupted') with the columns added since empty, and
+        every row's checksum made anew; run ids and their sequence are kept. Before 4: the table of checkpoints
+        added (empty: an older release's checkpoints are never read)."""
         old = self.version
         conn.execute("PRAGMA foreign_keys = OFF")  # it cannot change inside a transaction
         try:
             with self._transaction(f"the upgrade to schema version {SCHEMA_VERSION}", conn):
-                seq = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'runs'").fetchone()
-                conn.execute("DROP INDEX runs_cell")
-                for table in COLUMNS:
-                    conn.execute(f"ALTER TABLE {table} RENAME TO old_{table}")
-                for statement in filter(str.strip, _SCHEMA.split(";")):
-                    conn.execute(statement)
-                for table in COLUMNS:
-                    names = ", ".join(columns(table, old))
-                    conn.execute(f"INSERT INTO {table} ({names}) SELECT {names} FROM old_{table}")
-                    conn.execute(f"DROP TABLE old_{table}")
-                    _seal(conn, table)
-                if seq is not None:
-                    conn.execute("UPDATE sqlite_sequence SET seq = ? WHERE name = 'runs'", (seq[0],))
+                if old < 3:
+                    seq = conn.execute("SELECT seq FROM sqlite_sequence WHERE name = 'runs'").fetchone()
+                    conn.execute("DROP INDEX runs_cell")
+                    for table in TABLES[3]:
+                        conn.execute(f"ALTER TABLE {table} RENAME TO old_{table}")
+                    for statement in filter(str.strip, _SCHEMA.split(";")):
+                        conn.execute(statement)
+                    for table in TABLES[3]:
+                        names = ", ".join(columns(table, old))
+                        conn.execute(f"INSERT INTO {table} ({names}) SELECT {names} FROM old_{table}")
+                        conn.execute(f"DROP TABLE old_{table}")
+                        _seal(conn, table)
+                    if seq is not None:
+                        conn.execute("UPDATE sqlite_sequence SET seq = ? WHERE name = 'runs'", (seq[0],))
+                conn.execute(_CHECKPOINTS_SCHEMA)
                 conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         finally:
             conn.execute("PRAGMA foreign_keys = ON")
@@ -424,13 +506,24 @@ class ResultsStore:
             # store that is refused, so copy the log into the file instead: what this process wrote is then in
             # the file itself (for a copy or a commit of it), not only in the log the others keep open.
             self._conn.execute("PRAGMA busy_timeout = 1000")  # do not wait long on a reader at exit
+            failure = None
             try:
                 self._conn.execute("PRAGMA journal_mode = DELETE")
-            except sqlite3.Error:
+            except sqlite3.Error as err:
+                failure = err
                 try:
                     self._conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
                 except sqlite3.Error:
                     pass
+            self._conn.close()
+            wal = Path(f"{self.path}-wal")
+            if failure is not None and not _is_lock(failure) and wal.exists() and wal.stat().st_size > 0:
+                # (a full disk: the log cannot be copied into the file, which would have to grow)
+                print(f"results store {self.path}: its last writes are still in {wal.name} beside it, which could "
+                      f"not be merged into it ({failure}); keep the two files together (copy or move both), or "
+                      "run any mbrl-mujoco command that writes to it once there is room, which merges them",
+                      file=sys.stderr)
+            return
         self._conn.close()
 
     def __enter__(self) -> ResultsStore:
@@ -474,7 +567,8 @@ class ResultsStore:
         where it computes (`machine.platform_info`), which a worker elsewhere can correct (`set_platform`).
 
         `replaces`: ids of runs (a failed attempt of the same cell, or the finished runs that `--force` redoes)
-        deleted, with their episodes, in the same transaction. With `claim`, the insertion claims the cell variant
+        deleted, with their episodes, in the same transaction; a finished one only in the transaction of the new
+        run's first episode (`add_episode`), so that a bench stopped before it keeps the result it had. With `claim`, the insertion claims the cell variant
         (cell and `config_hash`) for this process in that same transaction: a run of it that is done (and not
         replaced) or being written by a live process (`writer_is_alive`) raises CellTaken, and the stale ones
         (failed, interrupted, left running by a dead process) are replaced too. Two benches on one store thus
@@ -487,14 +581,18 @@ class ResultsStore:
         replaced = {int(i) for i in replaces}
         label = "/".join(cell[key] for key in CELL_KEYS)
         with self._transaction(f"the start of a run of {label}") as conn:
-            if claim:
-                for run in self.runs(**{key: cell[key] for key in CELL_KEYS}):
-                    if run.identity_hash != config_hash or run.id in replaced:
-                        continue
-                    if run.status == "done" or (run.status == "running" and writer_is_alive(run)):
-                        raise CellTaken(label, run)
-                    replaced.add(run.id)
-            self._delete(conn, replaced)
+            finished = set()
+            for run in self.runs(**{key: cell[key] for key in CELL_KEYS}):
+                if run.id in replaced:
+                    if run.status == "done":
+                        finished.add(run.id)
+                    continue
+                if not claim or run.identity_hash != config_hash:
+                    continue
+                if run.status == "done" or (run.status == "running" and writer_is_alive(run)):
+                    raise CellTaken(label, run)
+                replaced.add(run.id)
+            self._delete(conn, replaced - finished)
             cur = conn.execute(
                 "INSERT INTO runs (env, model, backend, profile, config_hash, config_json, seeds_json, n_seeds,"
                 " versions_json, git_rev, device, host, pid, status, started_at, platform_json)"
@@ -507,6 +605,8 @@ class ResultsStore:
                 ),
             )
             _seal(conn, "runs", "id = ?", (cur.lastrowid,))
+        if finished:
+            self._replaced_later[int(cur.lastrowid)] = finished
         return int(cur.lastrowid)
 
     def set_platform(self, run_id: int, platform: dict[str, Any]) -> None:
@@ -524,7 +624,8 @@ class ResultsStore:
         *,
         wall_s: float | None = None,
     ) -> None:
-        """Commit one episode of all seeds (a row per seed) in one transaction."""
+        """Commit one episode of all seeds (a row per seed) in one transaction, with the record of the checkpoint
+        saved after it (`event.checkpoint`: name, episodes, SHA-256), which a resumed run is checked against."""
         returns = np.asarray(event.returns, dtype=float).reshape(-1)
         if returns.shape[0] != len(seeds):
             raise ValueError(f"episode {event.episode}: {returns.shape[0]} returns for {len(seeds)} seeds")
@@ -541,13 +642,21 @@ class ResultsStore:
             )
             for i, seed in enumerate(seeds)
         ]
+        later = self._replaced_later.get(run_id, set())
         with self._transaction(f"episode {event.episode} of run {run_id}") as conn:
+            self._delete(conn, later)
             conn.executemany(
                 "INSERT INTO episodes (run_id, seed, episode, return, wall_s, timing_json, diagnostics_json)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?)",
                 rows,
             )
             _seal(conn, "episodes", "run_id = ? AND episode = ?", (run_id, int(event.episode)))
+            if event.checkpoint is not None:
+                name, episodes, sha256 = event.checkpoint
+                conn.execute("INSERT OR REPLACE INTO checkpoints (name, episodes, sha256) VALUES (?, ?, ?)",
+                             (str(name), int(episodes), str(sha256)))
+                _seal(conn, "checkpoints", "name = ?", (str(name),))
+        self._replaced_later.pop(run_id, None)
 
     def finish_run(self, run_id: int, *, error: str | None = None, interrupted: bool = False) -> None:
         """Set a run's status to 'done' (no error), 'failed' (with the error text) or, with `interrupted` (Ctrl-C,
@@ -578,6 +687,8 @@ class ResultsStore:
     def delete_runs(self, run_ids: Iterable[int]) -> None:
         """Delete runs and their episodes (an interrupted or failed run before it is redone) in one transaction."""
         ids = {int(i) for i in run_ids}
+        if not ids:
+            return  # no write at all: a lock another process holds is then nothing to report here
         with self._transaction(f"the deletion of runs {sorted(ids)}") as conn:
             self._delete(conn, ids)
 
@@ -628,6 +739,14 @@ class ResultsStore:
             raise StoreError(f"results store {self.path} is damaged: {what} does not match its checksum; restore "
                              "the file from a copy (a committed store: git checkout)")
         return row
+
+    def checkpoint_records(self) -> dict[str, tuple[int, str]]:
+        """What the store records of each checkpoint beside it: name → (episodes, SHA-256); none before version 4."""
+        if self.version < 4:
+            return {}
+        return {row["name"]: (int(row["episodes"]), row["sha256"])
+                for row in (self._verified(row, "checkpoints", f"the record of checkpoint {row['name']}")
+                            for row in self._query("SELECT * FROM checkpoints ORDER BY name"))}
 
     def episode_count(self, run_id: int) -> int:
         """Number of episode rows (seed × episode) of a run."""

@@ -89,7 +89,12 @@ def load_runner(spec: str | None, results: Path, *, ray: bool) -> Callable:
     from mbrl_mujoco.grid import CheckpointedRunner, default_runner
 
     if spec is None:
-        return default_runner if ray else CheckpointedRunner(results.with_name(results.name + ".checkpoints"))
+        if ray:
+            return default_runner
+        folder = results.with_name(results.name + ".checkpoints")
+        if folder.exists() and not folder.is_dir():
+            raise ValueError(f"{folder} is not a folder, and bench keeps its checkpoints there; move it away")
+        return CheckpointedRunner(folder)
     from mbrl_mujoco.plugins import import_target
 
     return import_target(spec, label=f"--cell-runner {spec!r}")
@@ -121,7 +126,7 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.config import parse_set
     from mbrl_mujoco.profiles import uses_setting
     from mbrl_mujoco.models import MODEL_NAMES, model_class
-    from mbrl_mujoco.results import ResultsStore, StoreError
+    from mbrl_mujoco.results import ResultsStore, StoreError, check_store_path
     from mbrl_mujoco.tasks import TASK_NAMES, task_class
 
     # Everything that can be wrong with the request is checked here, before any cell starts.
@@ -131,6 +136,7 @@ def main(args: argparse.Namespace) -> int:
         if args.workers is not None and args.workers < 0:
             raise ValueError(f"--workers must be 0 (run in this process) or more, got {args.workers}")
         overrides = with_planner(parse_set(args.overrides), args.planner)
+        check_store_path(args.results, reserve=len(".checkpoints"))  # before any look at it or beside it
         runner = load_runner(args.cell_runner, Path(args.results), ray=args.executor == "ray")
         unused = [key for key in overrides if not any(uses_setting(model, key) for model in models)]
         if unused:
@@ -140,6 +146,7 @@ def main(args: argparse.Namespace) -> int:
         if args.executor == "ray":
             grid.import_ray()
         results = Path(args.results)
+        runner = with_records(runner, results)
         if args.dry_run:
             print_plan(cells, results, runner, force=args.force)
             return 0
@@ -178,6 +185,19 @@ def main(args: argparse.Namespace) -> int:
             executor.close()
     print_summary(outcomes, store.path)
     return 1 if any(outcome.status in ("failed", "interrupted") for outcome in outcomes) else 0
+
+
+def with_records(runner: Callable, results: Path) -> Callable:
+    """bench's own runner given the store's records of its checkpoints (none while the store does not exist)."""
+    from dataclasses import replace
+
+    from mbrl_mujoco.grid import CheckpointedRunner
+    from mbrl_mujoco.results import ResultsStore
+
+    if not isinstance(runner, CheckpointedRunner) or not results.exists():
+        return runner
+    with ResultsStore(results, readonly=True) as store:
+        return replace(runner, records=store.checkpoint_records())
 
 
 def planned(cells, results: Path, *, force: bool):
