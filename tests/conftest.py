@@ -1,5 +1,7 @@
 """Shared test settings."""
 
+import os
+
 import pytest
 import torch
 
@@ -15,10 +17,15 @@ def one_thread():
 
 
 @pytest.fixture
-def restore_threads():
-    """For a test whose command sets torch's threads in this process (`--threads`, an inline rerun): the suite's
-    one thread again after it."""
+def restore_threads(monkeypatch):
+    """For a test whose command sets the thread settings of this process (`grid.set_threads`: `--threads`, a bench
+    or rerun with `--workers 0`): torch's threads and the thread variables as they were, after it."""
     before = torch.get_num_threads()
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        if name in os.environ:
+            monkeypatch.setenv(name, os.environ[name])
+        else:
+            monkeypatch.delenv(name, raising=False)
     yield
     torch.set_num_threads(before)
 

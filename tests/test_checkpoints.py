@@ -4,7 +4,6 @@ one. Every run here is the real loop on a tiny quick-profile cell, in the bench 
 from __future__ import annotations
 
 import errno
-import os
 import pickle
 import sqlite3
 from pathlib import Path
@@ -18,14 +17,7 @@ from test_bench import episodes_of, runs_of
 SMALL = ("--set", "planner.n_sequences=30", "--set", "planner.horizon=5")
 
 
-@pytest.fixture(autouse=True)
-def thread_settings_kept(monkeypatch):
-    """The benches here run in this process (--workers 0), whose thread settings they change: restored after."""
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        if name in os.environ:
-            monkeypatch.setenv(name, os.environ[name])
-        else:
-            monkeypatch.delenv(name, raising=False)
+pytestmark = pytest.mark.usefixtures("restore_threads")
 
 
 def bench(db: Path, *extra: str, models="det_nn", episodes=3) -> list[str]:

@@ -16,14 +16,7 @@ from mbrl_mujoco.results import ResultsStore, StoreError
 from test_bench import bench_args
 
 
-@pytest.fixture(autouse=True)
-def thread_settings_kept(monkeypatch):
-    """The benches here run in this process (--workers 0), whose thread settings they change: restored after."""
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        if name in os.environ:
-            monkeypatch.setenv(name, os.environ[name])
-        else:
-            monkeypatch.delenv(name, raising=False)
+pytestmark = pytest.mark.usefixtures("restore_threads")
 
 
 def usage(argv: list[str], capsys) -> tuple[int, str]:
