@@ -56,7 +56,7 @@ def choose_backend() -> str | None:
     """The backend MuJoCo will use: MUJOCO_GL where set; None (MuJoCo's default, GLFW) where there is a display;
     else the first of OFFSCREEN that works (`probe`), written to MUJOCO_GL so that gymnasium, dm_control and this
     process's children use it; else DISABLED, written the same way."""
-    if os.environ.get("MUJOCO_GL") is not None:
+    if os.environ.get("MUJOCO_GL"):  # set, and not to '' (which MuJoCo and gymnasium read as unset)
         return os.environ["MUJOCO_GL"]
     if has_display():
         return None
@@ -72,7 +72,7 @@ def available_modes(modes: tuple[str, ...]) -> list[str]:
     gl = os.environ.get("MUJOCO_GL")
     if has_display():
         return list(modes)
-    offscreen = gl not in (None, DISABLED) or any(ctypes.util.find_library(lib) for lib in _LIBRARIES.values())
+    offscreen = gl not in (None, "", DISABLED) or any(ctypes.util.find_library(lib) for lib in _LIBRARIES.values())
     return [mode for mode in modes if mode != "human" and offscreen]
 
 

@@ -107,6 +107,15 @@ def test_a_set_mujoco_gl_is_kept(monkeypatch):
 
 
 @needs_linux
+def test_an_empty_mujoco_gl_is_unset_and_check_env_still_passes(monkeypatch):
+    """`MUJOCO_GL=` (as a script's `MUJOCO_GL= cmd` leaves it) reads as unset, not as a backend named ''."""
+    if not offscreen_works():
+        pytest.skip("neither EGL nor OSMesa works on this machine")
+    monkeypatch.setitem(HEADLESS, "MUJOCO_GL", "")
+    check_env_headless(["mbrl_mujoco/HopperPaper-v0"])
+
+
+@needs_linux
 def test_no_backend_is_a_clear_error_and_no_offscreen_modes(monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "unset below")
     monkeypatch.delenv("MUJOCO_GL")  # recorded, so that the value choose_backend writes is undone
