@@ -146,7 +146,9 @@ def score_model(model_name: str, env: str, reference: Transitions, held_out: Tra
     buffer = ReplayBuffer(len(seeds), config.buffer_size, task.obs_dim, task.act_dim, device=dev)
     episodes = sorted(set(reference.episode.tolist()))
     early = next(e for e in episodes if (reference.episode <= e).sum() >= config.buffer_size // 2)
-    marks = {episodes[0]: "random", early: "early", episodes[-1]: "late"}
+    marks: dict[int, list[str]] = {}  # one episode may be two data sets (a buffer half full after the first)
+    for episode, name in zip((episodes[0], early, episodes[-1]), DATA_SETS):
+        marks.setdefault(episode, []).append(name)
     result = ModelScores(model_name)
     for e in episodes:
         obs, actions, next_obs, _ = reference.of_episode(e)
@@ -157,7 +159,8 @@ def score_model(model_name: str, env: str, reference: Transitions, held_out: Tra
         if e in marks:
             tic = time.perf_counter()
             with torch.no_grad():
-                result.scores[marks[e]] = _scores(model, task, config, held_out, dtype, dev)
+                scores = _scores(model, task, config, held_out, dtype, dev)
+            result.scores.update({name: scores for name in marks[e]})
             result.score_s += time.perf_counter() - tic
     return result
 
@@ -169,7 +172,7 @@ def _scores(model, task, config, held_out: Transitions, dtype, device) -> dict[s
     parts = []
     episodes = sorted(set(held_out.episode.tolist()))
     for e in (episodes[0], episodes[-1]):
-        obs, actions, next_obs, physics = held_out.of_episode(e)
+        obs, actions, next_obs, _ = held_out.of_episode(e)
         tensors = [torch.as_tensor(x, device=device, dtype=dtype) for x in (obs, actions, next_obs)]
         parts.append(prediction_diagnostics(model, *tensors, horizon))
     out = {"one_step_mse": np.mean([p["one_step_mse"] for p in parts], axis=0),

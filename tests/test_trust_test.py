@@ -3,8 +3,6 @@ sequences perfectly, the same seeds give the same scores, and the command line r
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 
 import numpy as np
@@ -69,6 +67,15 @@ def test_the_same_seeds_give_the_same_scores_and_the_kept_data_are_the_runs(data
                                     overrides=TINY), folder)
     for name in ("obs", "actions", "next_obs", "physics", "episode"):
         np.testing.assert_array_equal(getattr(kept, name), getattr(fresh, name))
+
+
+def test_a_buffer_half_full_after_the_first_episode_makes_it_both_random_and_early(data):
+    """300 transitions, episodes of 200 steps: the first episode is the random data set and the early one."""
+    folder, _ = data
+    longer = {**TINY, "episode_steps": "200"}
+    [nn], _ = run_trust_test("pendulum", ["det_nn"], profile="quick", seeds=SEEDS, data_dir=folder, overrides=longer)
+    assert list(nn.scores) == list(DATA_SETS)
+    assert nn.scores["random"] is nn.scores["early"] and nn.scores["late"] is not nn.scores["early"]
 
 
 def test_the_true_dynamics_rank_the_sequences_perfectly():
