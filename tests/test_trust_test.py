@@ -93,32 +93,37 @@ def test_the_true_dynamics_rank_the_sequences_perfectly():
     np.testing.assert_allclose(scores["regret"], 0.0)
 
 
-def test_the_command_reports_each_data_set_and_the_agreement_with_a_store(data, tmp_path, capsys):
+def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tmp_path, capsys):
     folder, _ = data
     from mbrl_mujoco.events import EpisodeEvent
     from mbrl_mujoco.results import ResultsStore
 
     store = tmp_path / "closed.db"
     with ResultsStore(store) as s:
-        for model, mean in (("det_nn", -900.0), ("gp", -300.0)):
-            cell = {"env": "pendulum", "model": model, "backend": "mujoco", "profile": "quick"}
-            run = s.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
-            s.add_episode(run, [0, 1], EpisodeEvent(0, np.array([mean, mean])), wall_s=1.0)
-            s.finish_run(run)
-    argv = ["trust", "--env", "pendulum", "--models", "det_nn,gp", "--seeds", "0,1", "--data", str(folder),
+        for env, means in (("pendulum", {"det_nn": -900.0, "gp": -300.0}), ("reacher", {"det_nn": -10.0, "gp": -40.0})):
+            for model, mean in means.items():
+                cell = {"env": env, "model": model, "backend": "mujoco", "profile": "quick"}
+                run = s.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
+                s.add_episode(run, [0, 1], EpisodeEvent(0, np.array([mean, mean])), wall_s=1.0)
+                s.finish_run(run)
+    argv = ["trust", "--envs", "pendulum,reacher", "--models", "det_nn,gp", "--seeds", "0,1", "--data", str(folder),
             *(x for k, v in TINY.items() for x in ("--set", f"{k}={v}")), "--results", str(store)]
     assert cli_main(argv) == 0
     out = capsys.readouterr().out
-    assert all(f"### Data set: {d}" in out for d in DATA_SETS) and "### Against the closed loop" in out
+    assert out.count("### Data set: late") == 2 and out.count("### Against the closed loop") == 2
+    assert "## Across 2 tasks" in out
     assert cli_main([*argv, "--format", "json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["closed_loop"] == {"det_nn": -900.0, "gp": -300.0}
-    assert set(report["agreement"]) == set(DATA_SETS)
-    late = report["agreement"]["late"]
-    assert set(late) >= {"one_step_mse", "horizon_mse", "ranking_rho", "regret"}
-    assert "nll" not in late  # one model alone has it
-    for score, a in late.items():  # two models: τ is ±1, and +1 exactly when the score picks the closed loop's best
+    assert report["tasks"]["pendulum"]["closed_loop"] == {"det_nn": -900.0, "gp": -300.0}
+    late = {env: report["tasks"][env]["agreement"]["late"] for env in ("pendulum", "reacher")}
+    assert set(late["pendulum"]) >= {"one_step_mse", "horizon_mse", "ranking_rho", "regret"}
+    assert "nll" not in late["pendulum"]  # one model alone has it
+    for a in late["pendulum"].values():  # two models: τ is ±1, and +1 exactly when the score picks the best
         assert a["models"] == 2 and abs(a["kendall_tau"]) == 1 and (a["kendall_tau"] == 1) == a["picks_the_best"]
+    for score, summary in report["across_tasks"]["late"].items():
+        taus = [late[env][score]["kendall_tau"] for env in late]
+        assert summary["kendall_tau_mean"] == pytest.approx(sum(taus) / 2) and summary["tasks"] == 2
+        assert summary["picks_the_best"] == sum(late[env][score]["picks_the_best"] for env in late)
 
 
 @pytest.mark.parametrize("argv, message", [

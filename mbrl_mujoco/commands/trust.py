@@ -7,6 +7,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 
 from mbrl_mujoco.commands import markdown_table, positive_int, seed_list
 from mbrl_mujoco.config import PROFILES
@@ -19,7 +20,8 @@ LABELS = {"one_step_mse": "one-step MSE", "horizon_mse": "horizon MSE", "nll": "
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", required=True, help="the task")
+    parser.add_argument("--envs", "--env", dest="envs", required=True, metavar="LIST",
+                        help="the task, or comma-separated tasks (with --results, also their agreement across tasks)")
     parser.add_argument("--models", default="all", metavar="LIST|all",
                         help="comma-separated learnt models (built-in, plugin or module:Class), or 'all' (default)")
     parser.add_argument("--profile", default="quick", choices=PROFILES, help="paper or quick (default: quick)")
@@ -29,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", default=None, metavar="DIR",
                         help="keep the reference and held-out runs here and reuse them (default: make them anew)")
     parser.add_argument("--results", default=None, metavar="STORE",
-                        help="also compare the ranking with this store's closed-loop returns on the task")
+                        help="also compare the ranking with this store's closed-loop returns on each task")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a setting of the reference runs and the models where they read it, e.g. "
                              "--set buffer_size=500")
@@ -47,30 +49,42 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.trust_test import run_trust_test
 
     try:
-        parse_names(args.env, TASK_NAMES, "task", other=task_class)
+        envs = parse_names(args.envs, TASK_NAMES, "task", other=task_class)
         models = parse_names(args.models, LEARNT_MODELS, "model", other=model_class)
         if "oracle" in models:
             raise ValueError("the oracle is the truth the trust test scores against; give learnt models")
-        closed_loop = None
+        closed_loop = {}
         if args.results is not None:
             with ResultsStore(args.results, readonly=True) as store:
-                closed_loop = closed_loop_means(store, args.env, args.profile, models)
+                closed_loop = {env: closed_loop_means(store, env, args.profile, models) for env in envs}
         overrides = parse_set(args.overrides)
         if args.threads:
             set_threads(args.threads)
-        tic = time.perf_counter()
-        scores, timing = run_trust_test(args.env, models, profile=args.profile,
-                                        seeds=args.seeds or tuple(range(args.n_seeds)), data_dir=args.data,
-                                        overrides=overrides)
-        timing["total"] = time.perf_counter() - tic
+        tasks = {}
+        for env in envs:
+            tic = time.perf_counter()
+            scores, timing = run_trust_test(env, models, profile=args.profile,
+                                            seeds=args.seeds or tuple(range(args.n_seeds)), data_dir=args.data,
+                                            overrides=overrides)
+            tasks[env] = TaskResult(scores, {**timing, "total": time.perf_counter() - tic}, closed_loop.get(env))
     except (ValueError, StoreError) as err:
         print(f"mbrl-mujoco trust: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130
-    print(render(scores, timing, closed_loop, args.format))
+    print(render(tasks, args.format))
     return 0
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """One task's trust test: each model's scores, the seconds it took, the closed-loop means (None without a
+    store)."""
+
+    scores: list
+    timing: dict[str, float]
+    closed_loop: dict[str, float] | None
 
 
 def closed_loop_means(store, env: str, profile: str, models) -> dict[str, float]:
@@ -102,17 +116,61 @@ def agreement(scores, closed_loop: dict[str, float], data_set: str = "late") -> 
     return out
 
 
-def render(scores, timing: dict[str, float], closed_loop: dict[str, float] | None, fmt: str) -> str:
+def across_tasks(tasks: dict[str, TaskResult]) -> dict[str, dict[str, dict]]:
+    """data set → score → over the tasks with a closed loop: the mean, least and largest Kendall τ, the tasks, and
+    on how many the score picks the closed loop's best."""
+    from mbrl_mujoco.trust_test import DATA_SETS
+
+    out: dict[str, dict[str, dict]] = {}
+    for data_set in DATA_SETS:
+        per_task = [agreement(t.scores, t.closed_loop, data_set) for t in tasks.values() if t.closed_loop]
+        for score in dict.fromkeys(k for a in per_task for k in a):
+            taus = [a[score]["kendall_tau"] for a in per_task if score in a]
+            out.setdefault(data_set, {})[score] = {
+                "kendall_tau_mean": sum(taus) / len(taus), "kendall_tau_min": min(taus), "kendall_tau_max": max(taus),
+                "tasks": len(taus), "picks_the_best": sum(a[score]["picks_the_best"] for a in per_task if score in a)}
+    return out
+
+
+def render(tasks: dict[str, TaskResult], fmt: str) -> str:
+    """Each task's tables (`render_task`), then with two tasks or more and a store their agreement across tasks;
+    or all of it as JSON."""
     from mbrl_mujoco.trust_test import DATA_SETS, SCORES
 
     if fmt == "json":
-        return json.dumps({
-            "timing_s": timing,
+        return json.dumps({"tasks": {env: {
+            "timing_s": t.timing,
             "models": [{"model": m.model, "fit_s": m.fit_s, "score_s": m.score_s,
-                        "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS}} for m in scores],
-            **({"closed_loop": closed_loop, "agreement": {d: agreement(scores, closed_loop, d) for d in DATA_SETS}}
-               if closed_loop else {}),
-        }, indent=2)
+                        "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS}} for m in t.scores],
+            **({"closed_loop": t.closed_loop, "agreement": {d: agreement(t.scores, t.closed_loop, d) for d in DATA_SETS}}
+               if t.closed_loop else {}),
+        } for env, t in tasks.items()}, "across_tasks": across_tasks(tasks)}, indent=2)
+    from mbrl_mujoco.viz.tables import task_label
+
+    lines = []
+    for env, t in tasks.items():
+        lines += [f"## {task_label(env)}", "", render_task(t.scores, t.timing, t.closed_loop), ""]
+    summary = across_tasks(tasks)
+    if len(tasks) > 1 and summary:
+        lines += [f"## Across {len(tasks)} tasks", "",
+                  "_Kendall's τ with the closed-loop ranking, its mean over the tasks [least, largest], and on how "
+                  "many tasks the score puts first the closed loop's best_", ""]
+        scores = list(dict.fromkeys(k for d in summary.values() for k in d))
+        lines += markdown_table(["score", *summary], [[LABELS[k], *(_summary(summary[d].get(k)) for d in summary)]
+                                                      for k in scores])
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _summary(a: dict | None) -> str:
+    if a is None:
+        return "–"
+    return (f"τ {a['kendall_tau_mean']:.2f} [{a['kendall_tau_min']:.2f}, {a['kendall_tau_max']:.2f}], "
+            f"best on {a['picks_the_best']} of {a['tasks']}")
+
+
+def render_task(scores, timing: dict[str, float], closed_loop: dict[str, float] | None) -> str:
+    """One task's tables: per data set each model's scores, then the agreement with the closed loop."""
+    from mbrl_mujoco.trust_test import DATA_SETS, SCORES
     from mbrl_mujoco.viz.tables import model_label
 
     lines = []
