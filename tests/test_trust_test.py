@@ -124,6 +124,11 @@ def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tm
         taus = [late[env][score]["kendall_tau"] for env in late]
         assert summary["kendall_tau_mean"] == pytest.approx(sum(taus) / 2) and summary["tasks"] == 2
         assert summary["picks_the_best"] == sum(late[env][score]["picks_the_best"] for env in late)
+        # The paper has the GP above det_nn on both (−417.49 against −424.68, −31.80 against −35.22), where the
+        # store has it so on the pendulum only.
+        for env in late:
+            assert late[env][score]["picks_papers_best"] == (late[env][score]["picks"] == "gp")
+        assert summary["papers_tasks"] == 2
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -97,11 +97,16 @@ def closed_loop_means(store, env: str, profile: str, models) -> dict[str, float]
     return {c.model: c.mean for c in cells}
 
 
-def agreement(scores, closed_loop: dict[str, float], data_set: str = "late") -> dict[str, dict]:
+def agreement(scores, closed_loop: dict[str, float], data_set: str = "late", env: str | None = None
+              ) -> dict[str, dict]:
     """Per score, over the models that have it and a closed-loop mean: Kendall's τ-b between their ranking by it
-    and by their closed-loop mean return, and whether its best model is their closed-loop best."""
+    and by their closed-loop mean return, whether its best model is their closed-loop best, and whether it is the
+    best of them in the paper's Table 1 (None where the paper did not run `env` or these models)."""
     from mbrl_mujoco.trust import kendall
     from mbrl_mujoco.trust_test import HIGHER_IS_BETTER
+    from mbrl_mujoco.viz.tables import PAPER_TABLE1
+
+    paper = PAPER_TABLE1.get(env, {})
 
     out = {}
     for score, higher in HIGHER_IS_BETTER.items():
@@ -111,24 +116,29 @@ def agreement(scores, closed_loop: dict[str, float], data_set: str = "late") -> 
         returns = [closed_loop[m.model] for m in common]
         goodness = [m.mean(data_set, score) * (1 if higher else -1) for m in common]
         best = max(range(len(common)), key=goodness.__getitem__)
+        in_paper = [m.model for m in common if m.model in paper]
+        papers_best = max(in_paper, key=lambda m: paper[m][0]) if len(in_paper) == len(common) else None
         out[score] = {"kendall_tau": float(kendall(goodness, returns)[0]), "models": len(common),
-                      "picks": common[best].model, "picks_the_best": returns[best] == max(returns)}
+                      "picks": common[best].model, "picks_the_best": returns[best] == max(returns),
+                      "picks_papers_best": None if papers_best is None else common[best].model == papers_best}
     return out
 
 
 def across_tasks(tasks: dict[str, TaskResult]) -> dict[str, dict[str, dict]]:
-    """data set → score → over the tasks with a closed loop: the mean, least and largest Kendall τ, the tasks, and
-    on how many the score picks the closed loop's best."""
+    """data set → score → over the tasks with a closed loop: the mean, least and largest Kendall τ, the tasks, on
+    how many the score picks the closed loop's best, and on how many of those the paper ran the paper's best."""
     from mbrl_mujoco.trust_test import DATA_SETS
 
     out: dict[str, dict[str, dict]] = {}
     for data_set in DATA_SETS:
-        per_task = [agreement(t.scores, t.closed_loop, data_set) for t in tasks.values() if t.closed_loop]
+        per_task = [agreement(t.scores, t.closed_loop, data_set, env) for env, t in tasks.items() if t.closed_loop]
         for score in dict.fromkeys(k for a in per_task for k in a):
             taus = [a[score]["kendall_tau"] for a in per_task if score in a]
             out.setdefault(data_set, {})[score] = {
                 "kendall_tau_mean": sum(taus) / len(taus), "kendall_tau_min": min(taus), "kendall_tau_max": max(taus),
-                "tasks": len(taus), "picks_the_best": sum(a[score]["picks_the_best"] for a in per_task if score in a)}
+                "tasks": len(taus), "picks_the_best": sum(a[score]["picks_the_best"] for a in per_task if score in a),
+                "papers_tasks": sum(a[score]["picks_papers_best"] is not None for a in per_task if score in a),
+                "picks_papers_best": sum(bool(a[score]["picks_papers_best"]) for a in per_task if score in a)}
     return out
 
 
@@ -142,19 +152,20 @@ def render(tasks: dict[str, TaskResult], fmt: str) -> str:
             "timing_s": t.timing,
             "models": [{"model": m.model, "fit_s": m.fit_s, "score_s": m.score_s,
                         "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS}} for m in t.scores],
-            **({"closed_loop": t.closed_loop, "agreement": {d: agreement(t.scores, t.closed_loop, d) for d in DATA_SETS}}
+            **({"closed_loop": t.closed_loop, "agreement": {d: agreement(t.scores, t.closed_loop, d, env) for d in DATA_SETS}}
                if t.closed_loop else {}),
         } for env, t in tasks.items()}, "across_tasks": across_tasks(tasks)}, indent=2)
     from mbrl_mujoco.viz.tables import task_label
 
     lines = []
     for env, t in tasks.items():
-        lines += [f"## {task_label(env)}", "", render_task(t.scores, t.timing, t.closed_loop), ""]
+        lines += [f"## {task_label(env)}", "", render_task(env, t.scores, t.timing, t.closed_loop), ""]
     summary = across_tasks(tasks)
     if len(tasks) > 1 and summary:
         lines += [f"## Across {len(tasks)} tasks", "",
-                  "_Kendall's τ with the closed-loop ranking, its mean over the tasks [least, largest], and on how "
-                  "many tasks the score puts first the closed loop's best_", ""]
+                  "_Kendall's τ with the closed-loop ranking, its mean over the tasks [least, largest]; on how "
+                  "many tasks the score puts first the closed loop's best; and, where the paper ran the task and "
+                  "these models, on how many its pick is the paper's best_", ""]
         scores = list(dict.fromkeys(k for d in summary.values() for k in d))
         lines += markdown_table(["score", *summary], [[LABELS[k], *(_summary(summary[d].get(k)) for d in summary)]
                                                       for k in scores])
@@ -164,11 +175,12 @@ def render(tasks: dict[str, TaskResult], fmt: str) -> str:
 def _summary(a: dict | None) -> str:
     if a is None:
         return "–"
+    paper = f"; the paper's best on {a['picks_papers_best']} of {a['papers_tasks']}" if a["papers_tasks"] else ""
     return (f"τ {a['kendall_tau_mean']:.2f} [{a['kendall_tau_min']:.2f}, {a['kendall_tau_max']:.2f}], "
-            f"best on {a['picks_the_best']} of {a['tasks']}")
+            f"best on {a['picks_the_best']} of {a['tasks']}{paper}")
 
 
-def render_task(scores, timing: dict[str, float], closed_loop: dict[str, float] | None) -> str:
+def render_task(env: str, scores, timing: dict[str, float], closed_loop: dict[str, float] | None) -> str:
     """One task's tables: per data set each model's scores, then the agreement with the closed loop."""
     from mbrl_mujoco.trust_test import DATA_SETS, SCORES
     from mbrl_mujoco.viz.tables import model_label
@@ -186,7 +198,7 @@ def render_task(scores, timing: dict[str, float], closed_loop: dict[str, float] 
                   "_Kendall's τ between the models' ranking by the score and by their closed-loop mean return, and the "
                   "model the score puts first (✓ where it is the closed loop's best of the models that have the "
                   "score)_", ""]
-        by_set = {d: agreement(scores, closed_loop, d) for d in DATA_SETS}
+        by_set = {d: agreement(scores, closed_loop, d, env) for d in DATA_SETS}
         lines += markdown_table(["score", *DATA_SETS],
                                 [[LABELS[k], *(_agreement(by_set[d].get(k)) for d in DATA_SETS)]
                                  for k in dict.fromkeys(k for d in DATA_SETS for k in by_set[d])])
