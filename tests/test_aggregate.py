@@ -281,7 +281,7 @@ def test_the_plot_writes_aggregate_png(store_path, tmp_path):
     from mbrl_mujoco.viz import plots
 
     out = tmp_path / "figs"
-    assert cli_main(["plot", "--results", str(store_path), "--out", str(out), "--formats", "png,svg"]) == 0
+    assert cli_main(["plot", "--results", str(store_path), "--out", str(out), "--format", "png,svg"]) == 0
     assert (out / "aggregate.png").is_file() and (out / "aggregate.svg").is_file()
     image = Image.open(out / "aggregate.png")
     assert image.size[0] > 600 and image.size[1] > 300

@@ -42,13 +42,14 @@ def fill(path):
 def figures(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("plot")
     fill(tmp / "r.db")
-    assert cli_main(["plot", "--results", str(tmp / "r.db"), "--out", str(tmp / "figs"), "--formats", "png,svg"]) == 0
+    assert cli_main(["plot", "--results", str(tmp / "r.db"), "--out", str(tmp / "figs"), "--format", "png,svg"]) == 0
     return tmp
 
 
 def test_one_png_per_task_a_grid_compute_bars_and_the_aggregate(figures):
     names = sorted(p.name for p in (figures / "figs").iterdir())
-    expected = [f"curves_{e}" for e in ENVS] + ["curves_all", "compute_time", "aggregate"]
+    expected = ["figure1", "figure1_onecolumn", *(f"curves_{e}" for e in ENVS), "curves_all", "compute_time",
+                "aggregate"]
     assert names == sorted(f"{n}.{ext}" for n in expected for ext in ("png", "svg"))
     for name in expected:
         image = Image.open(figures / "figs" / f"{name}.png")
@@ -143,7 +144,8 @@ def test_a_cell_pooled_from_several_runs_is_hollow(figures):
 def test_env_filter_and_bad_input(figures, capsys):
     out = figures / "one"
     assert cli_main(["plot", "--results", str(figures / "r.db"), "--env", "hopper", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["compute_time.png", "curves_hopper.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["compute_time.png", "curves_hopper.png", "figure1.png",
+                                                     "figure1_onecolumn.png"]
     assert cli_main(["plot", "--results", str(figures / "r.db"), "--env", "walker", "--out", str(out)]) == 2
     assert "unknown task 'walker'; valid tasks:" in capsys.readouterr().err
     assert cli_main(["plot", "--results", str(figures / "r.db"), "--env", "half_cheetah", "--out", str(out)]) == 2
@@ -152,5 +154,5 @@ def test_env_filter_and_bad_input(figures, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert cli_main(["plot", "--results", str(figures / "r.db"), "--out", str(figures / "r.db")]) == 2
     assert "is a file; give a folder for the figures" in capsys.readouterr().err
-    assert cli_main(["plot", "--results", str(figures / "r.db"), "--out", str(out), "--formats", "png,gif"]) == 2
-    assert "unknown figure format 'gif'; valid figure formats: png, svg" in capsys.readouterr().err
+    assert cli_main(["plot", "--results", str(figures / "r.db"), "--out", str(out), "--format", "png,gif"]) == 2
+    assert "unknown figure format 'gif'; valid figure formats: png, pdf, svg" in capsys.readouterr().err

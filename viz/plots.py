@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import re
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
@@ -34,7 +35,14 @@ MODEL_STYLES = {
 TICK_LABELS = {"inverted_pendulum": "Inverted\nPendulum", "inverted_double_pendulum": "Inverted\nDoublePendulum"}
 """Two-line tick labels where a task's name is wider than its group of bars."""
 _FALLBACK = ["#F0E442", "#999999", "#882255", "#44AA99"]
-FIGURE_FORMATS = ("png", "svg")
+FIGURE_FORMATS = ("png", "pdf", "svg")
+SAVE_METADATA = {"png": {"Software": "mbrl-mujoco"}, "pdf": {"Creator": "mbrl-mujoco", "CreationDate": None},
+                 "svg": {"Creator": "mbrl-mujoco", "Date": None}}
+"""No date and no library version in a file, so that regenerating an unchanged figure leaves the same bytes."""
+VECTOR_RC = {"pdf.fonttype": 42, "svg.fonttype": "path"}
+"""PDF embeds its fonts as TrueType (42), so its text stays selectable and a journal's checker accepts it (the
+default Type 3 is refused by many); SVG draws each glyph as a path, so the figure looks the same on a machine
+without its font (as text elements it would fall back to another font whose wider glyphs can overrun the panels)."""
 
 STYLE = {
     "font.size": 9,
@@ -149,15 +157,78 @@ def figure_grid(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequenc
             ax.set_visible(False)
         for ax in axes[:, 1:].flat:
             ax.set_ylabel("")
-        handles, labels = [], []
-        for ax in axes.flat:
-            for h, lab in zip(*ax.get_legend_handles_labels()):
-                if lab not in labels:
-                    handles.append(h)
-                    labels.append(lab)
+        handles, labels = _legend_entries(axes.flat)
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6), frameon=False)
         fig.suptitle(f"Learning curves ({_caption_seeds(cells)}, no smoothing; episode 0 is random)", fontsize=10)
     return fig
+
+
+def _legend_entries(axes) -> tuple[list, list[str]]:
+    """(handles, labels) of every curve on `axes`, each label once: one legend for a figure of several panels."""
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    return handles, labels
+
+
+FIGURE1_WIDTHS = {"figure1": 7.0, "figure1_onecolumn": 3.3}
+"""Figure 1's files and their widths in inches: a two-column paper's text width and one column's. Written at exactly
+this size (no tight crop), so that placed at 100 % its fonts print at PAPER_STYLE's sizes."""
+PAPER_STYLE = {**STYLE, "font.size": 7, "axes.titlesize": 7.5, "axes.labelsize": 7, "legend.fontsize": 6.5,
+               "legend.title_fontsize": 6.5, "xtick.labelsize": 6, "ytick.labelsize": 6, "savefig.bbox": "standard",
+               "axes.titlepad": 3}
+"""Figure 1's sizes in points as printed: 6 pt and above, the smallest a journal accepts."""
+PAPER_PANEL_HEIGHT = {"figure1": 1.75, "figure1_onecolumn": 1.45}
+"""Height of a panel row in inches."""
+
+
+def figure_paper(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequence[Row], *, name: str = "figure1"):
+    """The paper's Figure 1: a panel per task (`plot_curves`: the seed mean with a band of ± 1 standard error over
+    seeds) and one legend for the figure below the panels, its title saying what line and band are; `name` is a
+    key of FIGURE1_WIDTHS, the width it is drawn for. Tasks fill rows of equal length (4 tasks: 2 × 2, not 3 + 1)."""
+    if name not in FIGURE1_WIDTHS:
+        raise ValueError(f"unknown Figure 1 size {name!r}; valid: {', '.join(FIGURE1_WIDTHS)}")
+    width = FIGURE1_WIDTHS[name]
+    most = 3 if width > 5 else 2  # panels per row: at one column's width a third would be too narrow to read
+    n_rows = math.ceil(len(envs) / most)
+    columns = math.ceil(len(envs) / n_rows)
+    with plt.rc_context(PAPER_STYLE):
+        fig, axes = plt.subplots(n_rows, columns, figsize=(width, n_rows * PAPER_PANEL_HEIGHT[name]),
+                                 layout="constrained", squeeze=False)
+        for i, (ax, env) in enumerate(zip(axes.flat, envs)):
+            plot_curves(ax, cells, env, rows)
+            if width < 5:  # "InvertedDoublePendulum" is wider than a panel of one column's figure
+                ax.set_title(TICK_LABELS.get(env, task_label(env)))
+            ax.set_xlabel("episode" if i + columns >= len(envs) else "")  # below the lowest panel of each column
+            ax.set_ylabel("return" if i % columns == 0 else "")
+            # plot_curves' automatic ticks crowd a narrow panel until the labels of 50 episodes run together
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=6 if width > 5 else 4, integer=True))
+            ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
+        for ax in list(axes.flat)[len(envs):]:
+            ax.set_visible(False)
+        for line in (line for ax in axes.flat for line in ax.get_lines()):
+            line.set_linewidth(1.0)
+        handles, labels = _legend_entries(axes.flat)
+        # a variant's label (--rows all) can be wider than a column of the figure: broken after a " · "
+        labels = [textwrap.fill(label, 45 if width > 5 else 40, break_long_words=False) for label in labels]
+        # as many legend columns as fit the figure's width, measured: the labels' lengths vary with the rows shown
+        for ncols in range(3 if width > 5 else 2, 0, -1):
+            legend = fig.legend(handles, labels, loc="outside lower center", ncols=ncols, frameon=False,
+                                title=figure1_caption(cells, envs), handlelength=2.2, columnspacing=1.2)
+            if ncols == 1 or legend.get_window_extent(fig.canvas.get_renderer()).width < fig.bbox.width:
+                break
+            legend.remove()
+        lines = sum(label.count("\n") + 1 for label in labels[::ncols])  # the legend's rows, roughly
+        fig.set_size_inches(width, n_rows * PAPER_PANEL_HEIGHT[name] + 0.3 + 0.13 * lines)
+    return fig
+
+
+def figure1_caption(cells: Sequence[CellSummary], envs: Sequence[str]) -> str:
+    """What Figure 1's curves are, for its legend's title and the caption the plot command prints."""
+    return f"{_caption_seeds([c for c in cells if c.env in envs])}; episode 0 is random"
 
 
 TIME_TICKS = ((1, "1 s"), (10, "10 s"), (60, "1 min"), (600, "10 min"), (3600, "1 h"), (36_000, "10 h"),
@@ -265,14 +336,16 @@ def figure_aggregate(agg, rows: Sequence[Row]):
 
 def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[str] = ("png",),
                   prefix: str = "") -> list[Path]:
-    """Per-task learning curves, the all-task grid, the compute bars, (two tasks or more) the aggregate over tasks
+    """Figure 1 at two widths (`figure_paper`, FIGURE1_WIDTHS), per-task learning curves, the all-task grid, the
+    compute bars, (two tasks or more) the aggregate over tasks
     (`figure_aggregate`), and where the cells recorded them the diagnostics against return and the calibration
     (`trust_figures`) of one (profile, backend) group."""
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = list(dict.fromkeys(c.row for c in cells))
     written = []
     # A file name any disk takes, also for a task given as module:Class.
-    figures = [(f"curves_{re.sub(r'[^A-Za-z0-9_.-]', '_', env)}", figure_curves(cells, env, rows)) for env in envs]
+    figures = [(name, figure_paper(cells, envs, rows, name=name)) for name in FIGURE1_WIDTHS]
+    figures += [(f"curves_{re.sub(r'[^A-Za-z0-9_.-]', '_', env)}", figure_curves(cells, env, rows)) for env in envs]
     if len(envs) > 1:
         figures.append(("curves_all", figure_grid(cells, envs, rows)))
     figures.append(("compute_time", figure_compute(cells, envs, rows)))
@@ -288,8 +361,9 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[
     for name, fig in figures:
         for fmt in formats:
             path = out / f"{prefix}{name}.{fmt}"
-            with plt.rc_context(STYLE):  # savefig reads dpi and bbox from the rc in force when it runs
-                fig.savefig(path, metadata={"Software": "mbrl-mujoco"} if fmt == "png" else None)
+            # savefig reads dpi, bbox and font embedding from the rc in force when it runs
+            with plt.rc_context({**(PAPER_STYLE if name in FIGURE1_WIDTHS else STYLE), **VECTOR_RC}):
+                fig.savefig(path, metadata=SAVE_METADATA[fmt])
             written.append(path)
         plt.close(fig)
     return written

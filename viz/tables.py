@@ -116,6 +116,44 @@ def task_label(name: str) -> str:
     return TASK_LABELS.get(name, name)
 
 
+ROW_SELECTIONS = {
+    "faithful": "the profile's own rows only (variant ''): the paper's models and the oracle",
+    "all": "every row, each variant and ablation too",
+}
+"""`plot --rows`: the named selections; anything else is a list of rows (`select_rows`)."""
+
+
+def row_names(row: Row) -> tuple[str, str]:
+    """The two names a row answers to in a list of rows: `MODEL` or `MODEL:VARIANT`, and its label as `table`
+    prints it ("Deterministic NN · ours")."""
+    model, variant = row
+    return (f"{model}:{variant}" if variant else model), row_label(row)
+
+
+def select_rows(spec: str, rows: Sequence[Row]) -> list[Row]:
+    """The rows of `rows` that `spec` names, in the order of `rows` (so that colours and legends keep the order of
+    every other figure): 'faithful', 'all', or a comma-separated list of rows by either of their `row_names`.
+    ValueError for a name no row has, listing the valid ones, or for a selection with no row in `rows`."""
+    spec = spec.strip()
+    if spec == "all":
+        return list(rows)
+    if spec == "faithful":
+        chosen = [r for r in rows if not r[1]]
+        if not chosen:
+            raise ValueError("no row of the profile's own configuration (variant '') among the rows; give --rows all "
+                             "or a list of: " + ", ".join(row_names(r)[0] for r in rows))
+        return chosen
+    by_name = {name: row for row in rows for name in row_names(row)}
+    names = [name.strip() for name in spec.split(",") if name.strip()]
+    unknown = [name for name in names if name not in by_name]
+    if not names or unknown:
+        what = f"unknown row {', '.join(map(repr, unknown))}" if unknown else "the list of rows is empty"
+        raise ValueError(f"{what}; give 'faithful', 'all' or comma-separated rows as MODEL or MODEL:VARIANT (or their "
+                         "label as `table` prints it); valid rows: " + ", ".join(row_names(r)[0] for r in rows))
+    wanted = {by_name[name] for name in names}
+    return [r for r in rows if r in wanted]
+
+
 @dataclass(frozen=True)
 class Table:
     """One rendered-independent table: a title, a note, column keys (tasks), rows ((model, variant)) of cell texts.

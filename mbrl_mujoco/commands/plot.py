@@ -8,7 +8,12 @@ from pathlib import Path
 
 from mbrl_mujoco.commands import DEFAULT_RESULTS
 
-HELP = "plot learning curves (one PNG per task and a grid of all) and compute-time bars from a results store"
+HELP = ("plot the paper's Figure 1 (a panel per task, at a two-column and a one-column width), learning curves per "
+        "task, compute time and the aggregate over tasks from a results store")
+
+FORMATS = ("png", "pdf", "svg")
+"""`--format`: PDF and SVG are vector figures with their text embedded (`mbrl_mujoco.viz.plots.VECTOR_RC`); kept here
+and checked against `plots.FIGURE_FORMATS` by the tests, so that `plot --help` imports no matplotlib."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,7 +22,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the figures (created if missing)")
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all)")
     parser.add_argument("--backend", default="all", help="only runs of this backend (default: all)")
-    parser.add_argument("--formats", default="png", help="comma-separated figure formats: png, svg (default: png)")
+    parser.add_argument("--format", default="png", metavar="FORMATS",
+                        help=f"comma-separated figure formats, each figure written in each: {', '.join(FORMATS)} "
+                             "(default: png). pdf and svg are vector figures with their fonts embedded, for a paper")
+    parser.add_argument("--rows", default="faithful", metavar="ROWS",
+                        help="the rows every figure draws: 'faithful' (default), the profile's own configuration of "
+                             "each model (variant ''), so the paper's models and the oracle; 'all', every variant "
+                             "and ablation too; or comma-separated rows as MODEL for a model's faithful row and "
+                             "MODEL:VARIANT for a variant (e.g. det_nn,gp,det_nn:ours), or a row's label as "
+                             "`table` prints it")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -26,13 +39,13 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.results import ResultsStore, StoreError, write_error
     from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.tasks import TASK_NAMES
-    from mbrl_mujoco.viz.plots import FIGURE_FORMATS, write_figures
-    from mbrl_mujoco.viz.tables import group_cells
+    from mbrl_mujoco.viz.plots import figure1_caption, write_figures
+    from mbrl_mujoco.viz.tables import group_cells, select_rows
 
     profile = None if args.profile == "all" else args.profile
     backend = None if args.backend == "all" else args.backend
     try:
-        formats = parse_names(args.formats, FIGURE_FORMATS, "figure format")
+        formats = parse_names(args.format, FORMATS, "figure format")
         if args.env is not None and args.env not in TASK_NAMES:
             raise ValueError(f"unknown task {args.env!r}; valid tasks: {', '.join(TASK_NAMES)}")
         with ResultsStore(args.results, readonly=True) as store:
@@ -40,6 +53,8 @@ def main(args: argparse.Namespace) -> int:
             if not cells:
                 raise StoreError(no_finished_runs(store, profile, backend)
                                  + (f" (looked for task {args.env})" if args.env else ""))
+        rows = select_rows(args.rows, list(dict.fromkeys(c.row for c in cells)))
+        cells = [c for c in cells if c.row in rows]
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} is a file; give a folder for the figures")
@@ -54,6 +69,9 @@ def main(args: argparse.Namespace) -> int:
     for (group_profile, group_backend), group in groups.items():
         prefix = f"{group_profile}_{group_backend}_" if len(groups) > 1 else ""
         written += write_figures(group, out, formats=formats, prefix=prefix)
+        envs = list(dict.fromkeys(c.env for c in group))
+        print(f"{prefix}figure1 caption: a panel per task, the return per episode: "
+              f"{figure1_caption(group, envs)}; the oracle (dashed) plans with the simulator itself")
     for path in written:
         print(path)
     return 0

@@ -1,0 +1,249 @@
+"""Figures a paper can use: Figure 1 at a two-column and a one-column width, drawn within its own size in fonts of
+6 pt and more, the rows every figure draws (`plot --rows`), and vector PDF and SVG with their text embedded."""
+
+from __future__ import annotations
+
+import itertools
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pytest
+from matplotlib.text import Text
+from PIL import Image
+
+from mbrl_mujoco.cli import main as cli_main
+from mbrl_mujoco.commands import plot as plot_command
+from mbrl_mujoco.events import EpisodeEvent
+from mbrl_mujoco.results import ResultsStore
+from mbrl_mujoco.statistics import summarize
+from mbrl_mujoco.viz import plots
+from mbrl_mujoco.viz.tables import row_label, select_rows
+
+ENVS = ("pendulum", "reacher", "hopper", "inverted_double_pendulum")
+MODELS = ("det_nn", "gp", "oracle")
+VARIANT = ("det_nn", "planner.horizon=5")
+FAITHFUL = [(m, "") for m in MODELS]
+SEEDS = [0, 1, 2]
+EPISODES = 30
+
+
+def real_config(env, model, seeds, **overrides):
+    """A resolved quick-profile configuration as stored (a variant wherever `overrides` change a setting)."""
+    from mbrl_mujoco.config import config_to_dict
+    from mbrl_mujoco.profiles import resolve_config
+
+    return config_to_dict(resolve_config(env, model, profile="quick", seeds=seeds, device="cpu", overrides=overrides))
+
+
+def fill(path):
+    """Every task with the three models' own rows, and on two tasks a det_nn variant (planner.horizon=5) with the
+    oracle of that variant, which normalises its scores in the aggregate."""
+    rng = np.random.default_rng(1)
+    with ResultsStore(path) as store:
+        for env in ENVS:
+            cells = [(m, None) for m in MODELS] + ([(VARIANT[0], "5"), ("oracle", "5")] if env in ENVS[:2] else [])
+            for k, (model, horizon) in enumerate(cells):
+                cell = {"env": env, "model": model, "backend": "mujoco", "profile": "quick"}
+                config = real_config(env, model, SEEDS, **{"planner.horizon": horizon}) if horizon else cell
+                run = store.start_run(cell=cell, config=config, seeds=SEEDS)
+                for e in range(EPISODES):
+                    level = -1000 + (k + 1) * 200 * (1 - np.exp(-e / 5))
+                    store.add_episode(run, SEEDS, EpisodeEvent(e, level + rng.normal(0, 30, 3)), wall_s=0.1)
+                store.finish_run(run)
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    path = tmp_path_factory.mktemp("figures") / "r.db"
+    fill(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def cells(store):
+    with ResultsStore(store, readonly=True) as s:
+        return summarize(s)
+
+
+def all_rows(cells):
+    return list(dict.fromkeys(c.row for c in cells))
+
+
+def test_the_store_holds_a_variant(cells):
+    assert set(all_rows(cells)) == {*FAITHFUL, VARIANT, ("oracle", VARIANT[1])}
+
+
+def test_figure1_is_a_panel_per_task_with_one_legend_for_the_figure(cells):
+    rows = select_rows("faithful", all_rows(cells))
+    fig = plots.figure_paper(cells, list(ENVS), rows)
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in panels] == ["Pendulum", "Reacher", "Hopper", "InvertedDoublePendulum"]
+    assert fig.axes[0].get_subplotspec().get_gridspec().get_geometry() == (2, 2)  # 4 tasks: 2 × 2, not 3 + 1
+    for ax, env in zip(panels, ENVS):
+        assert [line.get_label() for line in ax.get_lines()] == [row_label(r) for r in FAITHFUL]
+        oracle = ax.get_lines()[-1]
+        assert oracle.get_linestyle() == "--"  # the oracle as a dashed reference
+        cell = next(c for c in cells if (c.env, c.row) == (env, ("det_nn", "")))
+        np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), cell.returns.mean(axis=0))
+        assert len(ax.collections) == len(FAITHFUL)  # a ± 1 standard error band per curve
+        assert ax.get_legend() is None
+    assert len(fig.legends) == 1
+    legend = fig.legends[0]
+    assert [t.get_text() for t in legend.get_texts()] == [row_label(r) for r in FAITHFUL]
+    assert legend.get_title().get_text() == "mean of 3 seeds, band ± 1 standard error; episode 0 is random"
+
+
+def undrawn(fig) -> set[int]:
+    """Ids of the tick labels matplotlib keeps but does not draw: those of ticks outside the axis' view."""
+    out = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            low, high = sorted(axis.get_view_interval())
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                if not low - 1e-9 * (high - low) <= tick.get_loc() <= high + 1e-9 * (high - low):
+                    out |= {id(tick.label1), id(tick.label2)}
+    return out
+
+
+def overlaps(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+@pytest.mark.parametrize("name", plots.FIGURE1_WIDTHS)
+@pytest.mark.parametrize("selection", ["faithful", "all"])
+def test_figure1_draws_within_its_size_in_fonts_a_paper_takes(cells, name, selection):
+    """At the stated width every text and the legend lie inside the figure, no text is under 6 pt, and no two tick
+    labels of an axis run into each other."""
+    fig = plots.figure_paper(cells, list(ENVS), select_rows(selection, all_rows(cells)), name=name)
+    width, height = fig.get_size_inches()
+    assert width == plots.FIGURE1_WIDTHS[name]
+    assert height <= (4.6 if name == "figure1" else 4.8)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox.padded(0.5)  # half a pixel for rounding
+    texts = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text() and id(t) not in undrawn(fig)]
+    assert texts
+    for text in texts:
+        extent = text.get_window_extent(renderer)
+        assert box.x0 <= extent.x0 and extent.x1 <= box.x1 and box.y0 <= extent.y0 and extent.y1 <= box.y1, (
+            f"{text.get_text()!r} at {extent} outside the figure {fig.bbox}")
+        assert text.get_fontsize() >= 6, f"{text.get_text()!r} is {text.get_fontsize()} pt"
+    legend = fig.legends[0].get_window_extent(renderer)
+    assert box.x0 <= legend.x0 and legend.x1 <= box.x1 and box.y0 <= legend.y0 and legend.y1 <= box.y1
+    for ax in (ax for ax in fig.axes if ax.get_visible()):
+        assert not overlaps(legend, ax.get_window_extent(renderer))
+        for axis in (ax.xaxis, ax.yaxis):
+            labels = [t.get_window_extent(renderer) for t in axis.get_ticklabels()
+                      if t.get_visible() and t.get_text() and id(t) not in undrawn(fig)]
+            assert not any(overlaps(a, b) for a, b in itertools.combinations(labels, 2))
+
+
+def test_an_unknown_figure1_size_is_refused(cells):
+    with pytest.raises(ValueError, match="unknown Figure 1 size 'poster'; valid: figure1, figure1_onecolumn"):
+        plots.figure_paper(cells, list(ENVS), FAITHFUL, name="poster")
+
+
+def test_select_rows_by_model_variant_or_label():
+    rows = [("det_nn", ""), VARIANT, ("gp", ""), ("oracle", "")]
+    assert select_rows("faithful", rows) == [("det_nn", ""), ("gp", ""), ("oracle", "")]
+    assert select_rows("all", rows) == rows
+    assert select_rows("gp, det_nn:planner.horizon=5", rows) == [VARIANT, ("gp", "")]  # in the rows' order
+    assert select_rows("Deterministic NN · planner.horizon=5,Gaussian Process", rows) == [VARIANT, ("gp", "")]
+    assert select_rows("det_nn", rows) == [("det_nn", "")]  # a model alone is its own row, not its variants
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("det_nn,walker", "unknown row 'walker'; give 'faithful', 'all' or comma-separated rows as MODEL or "
+                      "MODEL:VARIANT (or their label as `table` prints it); valid rows: det_nn, "
+                      "det_nn:planner.horizon=5, gp"),
+    ("det_nn:ours", "unknown row 'det_nn:ours'"),
+    (" , ", "the list of rows is empty"),
+])
+def test_select_rows_names_what_was_wrong_and_the_valid_rows(spec, message):
+    with pytest.raises(ValueError) as err:
+        select_rows(spec, [("det_nn", ""), VARIANT, ("gp", "")])
+    assert message in str(err.value)
+
+
+def test_faithful_with_no_faithful_row_says_what_to_give():
+    with pytest.raises(ValueError, match=r"no row of the profile's own configuration .*--rows all or a list of: "
+                                         r"det_nn:planner.horizon=5"):
+        select_rows("faithful", [VARIANT])
+
+
+def cells_of_reacher(store):
+    with ResultsStore(store, readonly=True) as s:
+        return [c for c in summarize(s) if c.env == "reacher"]
+
+
+def legend_labels_of_curves(monkeypatch, argv) -> tuple[list[str], list[str]]:
+    """The CLI's rows as the per-task figure of reacher and the aggregate receive them."""
+    seen = {}
+    figure_curves, figure_aggregate = plots.figure_curves, plots.figure_aggregate
+
+    def curves(cells, env, rows):
+        if env == "reacher":
+            seen["curves"] = [row_label(c.row) for c in cells if c.env == env]
+        return figure_curves(cells, env, rows)
+
+    def aggregate(agg, rows):
+        seen["aggregate"] = [row_label(r.row) for r in agg.rows]
+        return figure_aggregate(agg, rows)
+
+    monkeypatch.setattr(plots, "figure_curves", curves)
+    monkeypatch.setattr(plots, "figure_aggregate", aggregate)
+    assert cli_main(argv) == 0
+    return seen["curves"], seen["aggregate"]
+
+
+def test_plot_draws_the_faithful_rows_by_default_and_every_figure_the_same(store, tmp_path, monkeypatch, capsys):
+    curves, aggregate = legend_labels_of_curves(
+        monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "a")])
+    assert curves == [row_label(r) for r in FAITHFUL]
+    assert aggregate == ["Deterministic NN", "Gaussian Process"]  # learnt faithful rows only: a 2 × 2 matrix
+    out = capsys.readouterr().out
+    assert "figure1 caption: a panel per task, the return per episode: mean of 3 seeds, band ± 1 standard error" in out
+    width, height = Image.open(tmp_path / "a" / "figure1.png").size
+    assert width == 7 * 200 and height <= 4.6 * 200  # 7 in wide at 200 dpi, as set: not cropped
+    assert Image.open(tmp_path / "a" / "figure1_onecolumn.png").size[0] == 3.3 * 200  # not cropped: its true width
+    curves, aggregate = legend_labels_of_curves(
+        monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "b"), "--rows", "all"])
+    assert curves == [row_label(r) for r in all_rows(cells_of_reacher(store))]
+    assert aggregate == [row_label(r) for r in all_rows(cells_of_reacher(store)) if r[0] != "oracle"]
+    assert row_label(VARIANT) in aggregate
+    curves, _ = legend_labels_of_curves(
+        monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "c"), "--rows",
+                      "det_nn:planner.horizon=5,Oracle (simulator)"])
+    assert curves == [row_label(VARIANT), "Oracle (simulator)"]
+
+
+def test_plot_refuses_an_unknown_row_listing_the_valid_ones(store, tmp_path, capsys):
+    assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path), "--rows", "det_nn,pets"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mbrl-mujoco plot: error: unknown row 'pets'")
+    assert "valid rows: det_nn, det_nn:planner.horizon=5, gp, oracle" in err
+    assert not any(tmp_path.iterdir())  # refused before drawing anything
+
+
+def test_pdf_and_svg_are_vector_files_with_their_text_embedded(store, tmp_path):
+    assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path), "--env", "reacher",
+                     "--format", "pdf,svg"]) == 0
+    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".pdf"] * 4 + [".svg"] * 4
+    pdf = (tmp_path / "figure1.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF")
+    assert b"/FontFile2" in pdf and b"/Type3" not in pdf  # TrueType embedded (fonttype 42), no Type 3 bitmaps
+    assert b"/Subtype /Image" not in pdf  # nothing rasterised
+    svg = (tmp_path / "figure1_onecolumn.svg").read_text()
+    assert "<path" in svg and "<image" not in svg
+    assert 'width="237.6pt"' in svg  # 3.3 in at 72 pt per inch, not cropped
+    again = tmp_path / "again"
+    assert cli_main(["plot", "--results", str(store), "--out", str(again), "--env", "reacher",
+                     "--format", "pdf"]) == 0
+    assert (again / "figure1.pdf").read_bytes() == pdf  # no date in the file: regenerating changes nothing
+
+
+def test_the_command_offers_the_formats_the_figures_write():
+    assert plot_command.FORMATS == plots.FIGURE_FORMATS
