@@ -27,7 +27,14 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
     ("planners", "quick", "table_quick.md", []),
     ("planners", "paper", "table_paper.md", []),
 ]
-PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): curves, compute time, aggregate
+PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): Figure 1, curves, compute time, aggregate
+
+
+def plot_args(folder: str, profile: str, out: Path) -> list[str]:
+    """`mbrl-mujoco plot` of results/FOLDER into `out`: the profile's own rows (the default --rows faithful), every
+    figure as PNG for the README and as PDF (vector, fonts embedded) for a paper."""
+    return ["plot", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), "--out", str(out),
+            "--format", "png,pdf"]
 
 
 def table(folder: str, profile: str, *extra: str) -> str:
@@ -98,8 +105,7 @@ def main() -> None:
         (RESULTS / folder / name).write_text(table(folder, profile, *extra))
         print(f"wrote results/{folder}/{name}")
     for folder, profile in PLOTTED:
-        store, out = str(RESULTS / folder / "results.db"), str(RESULTS / folder)
-        if cli_main(["plot", "--profile", profile, "--results", store, "--out", out]) != 0:
+        if cli_main(plot_args(folder, profile, RESULTS / folder)) != 0:
             raise SystemExit(f"plot of results/{folder} failed")
     readme = REPO / "README.md"
     readme.write_text(readme_blocks(readme.read_text()))

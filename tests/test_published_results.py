@@ -23,6 +23,17 @@ def test_committed_tables_are_the_table_command_on_the_committed_store(folder, p
         "`python results/publish.py`")
 
 
+def test_publish_plots_figure1_as_png_and_pdf_from_the_committed_store(tmp_path, capsys):
+    """publish.py's own plot call, on the committed paper store, into a temporary folder (results/ is left as is)."""
+    from mbrl_mujoco.cli import main as cli_main
+
+    assert cli_main(publish.plot_args("paper", "paper", tmp_path)) == 0
+    for name in ("figure1", "figure1_onecolumn"):
+        assert (tmp_path / f"{name}.png").is_file()
+        assert (tmp_path / f"{name}.pdf").read_bytes().startswith(b"%PDF")
+    assert "figure1 caption:" in capsys.readouterr().out
+
+
 def test_readme_blocks_are_rebuilt_from_the_published_files():
     readme = (REPO / "README.md").read_text()
     assert publish.readme_blocks(readme) == readme, (

@@ -24,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="all", help="only runs of this backend (default: all)")
     parser.add_argument("--format", default="png", metavar="FORMATS",
                         help=f"comma-separated figure formats, each figure written in each: {', '.join(FORMATS)} "
-                             "(default: png). pdf and svg are vector figures with their fonts embedded, for a paper")
+                             "(default: png). pdf and svg are vector figures with their fonts embedded, for a paper "
+                             "(this option replaced --formats)")
     parser.add_argument("--rows", default="faithful", metavar="ROWS",
                         help="the rows every figure draws: 'faithful' (default), the profile's own configuration of "
                              "each model (variant ''), so the paper's models and the oracle; 'all', every variant "
