@@ -205,7 +205,8 @@ def test_plot_draws_the_faithful_rows_by_default_and_every_figure_the_same(store
     assert curves == [row_label(r) for r in FAITHFUL]
     assert aggregate == ["Deterministic NN", "Gaussian Process"]  # learnt faithful rows only: a 2 × 2 matrix
     out = capsys.readouterr().out
-    assert "figure1 caption: a panel per task, the return per episode: mean of 3 seeds, band ± 1 standard error" in out
+    assert ("figure1 caption: a panel per task, the return per episode: mean of 3 seeds, band ± 1 standard error; "
+            "episode 0 is random; the oracle (dashed) plans with the simulator itself") in out
     width, height = Image.open(tmp_path / "a" / "figure1.png").size
     assert width == 7 * 200 and height <= 4.6 * 200  # 7 in wide at 200 dpi, as set: not cropped
     assert Image.open(tmp_path / "a" / "figure1_onecolumn.png").size[0] == 3.3 * 200  # not cropped: its true width
@@ -218,6 +219,11 @@ def test_plot_draws_the_faithful_rows_by_default_and_every_figure_the_same(store
         monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "c"), "--rows",
                       "det_nn:planner.horizon=5,Oracle (simulator)"])
     assert curves == [row_label(VARIANT), "Oracle (simulator)"]
+    capsys.readouterr()
+    curves, _ = legend_labels_of_curves(
+        monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "d"), "--rows", "gp,det_nn"])
+    assert curves == ["Deterministic NN", "Gaussian Process"]
+    assert "oracle" not in capsys.readouterr().out.split("figure1 caption:")[1].splitlines()[0]
 
 
 def test_plot_refuses_an_unknown_row_listing_the_valid_ones(store, tmp_path, capsys):

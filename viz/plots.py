@@ -212,7 +212,7 @@ def figure_paper(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequen
         for line in (line for ax in axes.flat for line in ax.get_lines()):
             line.set_linewidth(1.0)
         handles, labels = _legend_entries(axes.flat)
-        # a variant's label (--rows all) can be wider than a column of the figure: broken after a " · "
+        # a variant's label (--rows all) can be wider than the figure: broken between words
         labels = [textwrap.fill(label, 45 if width > 5 else 40, break_long_words=False) for label in labels]
         # as many legend columns as fit the figure's width, measured: the labels' lengths vary with the rows shown
         for ncols in range(3 if width > 5 else 2, 0, -1):
@@ -337,14 +337,13 @@ def figure_aggregate(agg, rows: Sequence[Row]):
 def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[str] = ("png",),
                   prefix: str = "") -> list[Path]:
     """Figure 1 at two widths (`figure_paper`, FIGURE1_WIDTHS), per-task learning curves, the all-task grid, the
-    compute bars, (two tasks or more) the aggregate over tasks
-    (`figure_aggregate`), and where the cells recorded them the diagnostics against return and the calibration
-    (`trust_figures`) of one (profile, backend) group."""
+    compute bars, (two tasks or more) the aggregate over tasks (`figure_aggregate`), and where the cells recorded
+    them the diagnostics against return and the calibration (`trust_figures`) of one (profile, backend) group."""
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = list(dict.fromkeys(c.row for c in cells))
     written = []
-    # A file name any disk takes, also for a task given as module:Class.
     figures = [(name, figure_paper(cells, envs, rows, name=name)) for name in FIGURE1_WIDTHS]
+    # A file name any disk takes, also for a task given as module:Class.
     figures += [(f"curves_{re.sub(r'[^A-Za-z0-9_.-]', '_', env)}", figure_curves(cells, env, rows)) for env in envs]
     if len(envs) > 1:
         figures.append(("curves_all", figure_grid(cells, envs, rows)))

@@ -71,8 +71,10 @@ def main(args: argparse.Namespace) -> int:
         prefix = f"{group_profile}_{group_backend}_" if len(groups) > 1 else ""
         written += write_figures(group, out, formats=formats, prefix=prefix)
         envs = list(dict.fromkeys(c.env for c in group))
-        print(f"{prefix}figure1 caption: a panel per task, the return per episode: "
-              f"{figure1_caption(group, envs)}; the oracle (dashed) plans with the simulator itself")
+        shows_oracle = any(c.model == "oracle" for c in group)
+        oracle = "; the oracle (dashed) plans with the simulator itself" if shows_oracle else ""
+        print(f"{prefix}figure1 caption: a panel per task, the return per episode: {figure1_caption(group, envs)}"
+              + oracle)
     for path in written:
         print(path)
     return 0
