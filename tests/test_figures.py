@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import matplotlib
@@ -113,14 +114,16 @@ def overlaps(a, b) -> bool:
 
 
 @pytest.mark.parametrize("name", plots.FIGURE1_WIDTHS)
-@pytest.mark.parametrize("selection", ["faithful", "all"])
+@pytest.mark.parametrize("selection", ["faithful", "all", "all, a row of one seed"])
 def test_figure1_draws_within_its_size_in_fonts_a_paper_takes(cells, name, selection):
     """At the stated width every text and the legend lie inside the figure, no text is under 6 pt, and no two tick
-    labels of an axis run into each other."""
-    fig = plots.figure_paper(cells, list(ENVS), select_rows(selection, all_rows(cells)), name=name)
+    labels of an axis run into each other; also with every variant, and with a caption that names a row's seeds."""
+    if selection.endswith("one seed"):
+        cells = [dataclasses.replace(c, returns=c.returns[:1]) if c.row == VARIANT else c for c in cells]
+    fig = plots.figure_paper(cells, list(ENVS), select_rows(selection.split(",")[0], all_rows(cells)), name=name)
     width, height = fig.get_size_inches()
     assert width == plots.FIGURE1_WIDTHS[name]
-    assert height <= (4.6 if name == "figure1" else 4.8)
+    assert height <= (4.6 if name == "figure1" else 5.0)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     box = fig.bbox.padded(0.5)  # half a pixel for rounding

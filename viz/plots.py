@@ -214,15 +214,18 @@ def figure_paper(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequen
         handles, labels = _legend_entries(axes.flat)
         # a variant's label (--rows all) can be wider than the figure: broken between words
         labels = [textwrap.fill(label, 45 if width > 5 else 40, break_long_words=False) for label in labels]
+        title = textwrap.fill(figure1_caption(cells, envs), 110 if width > 5 else 55, break_long_words=False)
         # as many legend columns as fit the figure's width, measured: the labels' lengths vary with the rows shown
+        renderer = fig.canvas.get_renderer()
         for ncols in range(3 if width > 5 else 2, 0, -1):
-            legend = fig.legend(handles, labels, loc="outside lower center", ncols=ncols, frameon=False,
-                                title=figure1_caption(cells, envs), handlelength=2.2, columnspacing=1.2)
-            if ncols == 1 or legend.get_window_extent(fig.canvas.get_renderer()).width < fig.bbox.width:
+            legend = fig.legend(handles, labels, loc="outside lower center", ncols=ncols, frameon=False, title=title,
+                                handlelength=2.2, columnspacing=1.2)
+            if ncols == 1 or legend.get_window_extent(renderer).width < fig.bbox.width:
                 break
             legend.remove()
-        lines = sum(label.count("\n") + 1 for label in labels[::ncols])  # the legend's rows, roughly
-        fig.set_size_inches(width, n_rows * PAPER_PANEL_HEIGHT[name] + 0.3 + 0.13 * lines)
+        # the panels keep their height whatever the legend's: the figure grows by the legend's measured height
+        legend_height = legend.get_window_extent(renderer).height / fig.dpi
+        fig.set_size_inches(width, n_rows * PAPER_PANEL_HEIGHT[name] + legend_height + 0.1)
     return fig
 
 
