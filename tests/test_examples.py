@@ -51,7 +51,10 @@ def test_the_example_runs_through_bench_and_table(tmp_path, capsys):
     assert f"| Model | Pendulum | {POINT_MASS} |" in lines
     returns = next(line for line in lines if line.startswith("| Ridge regression (example) · episodes=2"))
     assert returns.count("±") == 2  # a return on each task
-    assert cli_main(["plot", "--results", str(db), "--out", str(tmp_path / "figs")]) == 0
+    # every row here is a variant (episodes=2): plot's default, the profile's own rows, has none and says so
+    assert cli_main(["plot", "--results", str(db), "--out", str(tmp_path / "figs")]) == 2
+    assert "no row of the profile's own configuration" in capsys.readouterr().err
+    assert cli_main(["plot", "--results", str(db), "--out", str(tmp_path / "figs"), "--rows", "all"]) == 0
     with ResultsStore(db, readonly=True) as store:
         cells = summarize(store)
     fig = plots.figure_curves(cells, POINT_MASS, sorted({(c.model, c.variant) for c in cells}))

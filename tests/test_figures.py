@@ -56,6 +56,15 @@ def fill(path):
                 store.finish_run(run)
 
 
+@pytest.fixture(autouse=True)
+def close_figures():
+    """The figures a test builds and inspects are closed after it (pyplot keeps every one open otherwise)."""
+    yield
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     path = tmp_path_factory.mktemp("figures") / "r.db"
