@@ -1,16 +1,18 @@
-"""Regenerate every published file from the committed stores, and the README's generated blocks from those files.
+"""Regenerate every published file from the committed stores, and the pages' generated blocks from those files.
 
     python results/publish.py            # from the repository root, no bench running on the stores
 
 The tables come from `mbrl-mujoco table` on each store (the list `PUBLISHED`, which the tests check against the
-committed files), the figures from `mbrl-mujoco plot`, and the README's blocks between `<!-- NAME: begin` and
-`<!-- NAME: end -->` from rows of the regenerated tables, so that no number in them is typed by hand.
+committed files), the figures from `mbrl-mujoco plot`, and the blocks between `<!-- NAME: begin` and
+`<!-- NAME: end -->` of the README and the documentation's pages (`PAGES`) from rows of the regenerated tables, so
+that no number in them is typed by hand.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import re
 from pathlib import Path
 
 from mbrl_mujoco.cli import main as cli_main
@@ -28,6 +30,13 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
     ("planners", "paper", "table_paper.md", []),
 ]
 PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): Figure 1, curves, compute time, aggregate
+PAGES = {  # the pages that quote the published tables, and the generated blocks each holds
+    "README.md": ("headline",),
+    "docs/results-quick.md": ("quick returns", "quick aggregate", "quick improvement"),
+    "docs/planners.md": ("planners quick", "planners paper"),
+    "docs/results-paper.md": ("paper tables", "paper aggregate"),
+    "docs/trust.md": ("paper diagnostics",),
+}
 
 
 def plot_args(folder: str, profile: str, out: Path) -> list[str]:
@@ -54,37 +63,65 @@ def table_rows(text: str, title: str | None = None) -> list[str]:
     return [line for line in text.splitlines() if line.startswith("| ")]
 
 
-def replace_block(readme: str, name: str, lines: list[str]) -> str:
-    """`readme` with the lines between its `<!-- NAME: begin…-->` and `<!-- NAME: end -->` markers replaced."""
+def replace_block(page: str, name: str, lines: list[str]) -> str:
+    """`page` with the lines between its `<!-- NAME: begin…-->` and `<!-- NAME: end -->` markers replaced."""
     begin, end = f"<!-- {name}: begin", f"<!-- {name}: end -->"
-    start = readme.index(begin)
-    start = readme.index("\n", start) + 1  # the begin marker's line stays as it is
-    stop = readme.index(end)
-    return readme[:start] + "\n".join(lines) + "\n" + readme[stop:]
+    if begin not in page or end not in page:
+        raise ValueError(f"no generated block {name!r} (its markers {begin}… and {end})")
+    start = page.index(begin)
+    start = page.index("\n", start) + 1  # the begin marker's line stays as it is
+    stop = page.index(end)
+    return page[:start] + "\n".join(lines) + "\n" + page[stop:]
 
 
-def readme_blocks(readme: str) -> str:
-    """The README with its generated blocks rebuilt from the published files."""
-    paper = RESULTS / "paper"
+def block_names(page: str) -> list[str]:
+    """The names of the generated blocks `page` holds, in order."""
+    return re.findall(r"<!-- (.+?): begin", page)
+
+
+def blocks() -> dict[str, list[str]]:
+    """Every generated block's lines, by name, from the published files."""
+    paper, quick = RESULTS / "paper", RESULTS / "quick"
     comparison, paper_table = (paper / "comparison.md").read_text(), (paper / "table.md").read_text()
-    readme = replace_block(readme, "paper tables", [
-        *table_rows(comparison, "Returns beside the paper's Table 1"), "",
-        ("Ranks by mean return (1 = best), ours / the paper's; ours appear once all five models of a variant have "
-         "run on a task:"), "",
-        *table_rows(comparison, "Ranking of the five models"), "",
-        ("Compute time of each cell (wall-clock on one core, its five seeds together, or the sum of its runs where "
-         "marked)"), "and its ratio to det_nn on the task (of the same variant where it ran):", "",
-        *table_rows(paper_table, "Compute time (profile paper"), "",
-    ])
+    quick_table = (quick / "table.md").read_text()
     aggregate = table_rows(paper_table, "Aggregate over tasks")
-    readme = replace_block(readme, "paper aggregate", [
-        *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), "",  # faithful rows
-    ])
-    readme = replace_block(readme, "paper diagnostics", diagnostics_rows(paper_table))
-    return replace_block(readme, "planners paper", [
-        "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:", "",
-        *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), "",
-    ])
+    return {
+        "headline": [*table_rows(comparison, "Returns beside the paper's Table 1"), ""],
+        "quick returns": [caption(quick_table, "Returns"), "", *table_rows(quick_table, "Returns"), ""],
+        "quick aggregate": [*table_rows(quick_table, "Aggregate over tasks"), ""],
+        "quick improvement": [*table_rows(quick_table, "Probability of improvement"), ""],
+        "planners quick": [*table_rows((RESULTS / "planners" / "table_quick.md").read_text(), "Returns"), ""],
+        "planners paper": [
+            "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:",
+            "", *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), ""],
+        "paper tables": [
+            *table_rows(comparison, "Returns beside the paper's Table 1"), "",
+            ("Ranks by mean return (1 = best), ours / the paper's; ours appear once all five models of a variant have "
+             "run on a task:"), "",
+            *table_rows(comparison, "Ranking of the five models"), "",
+            ("Compute time of each cell (wall-clock on one core, its five seeds together, or the sum of its runs "
+             "where marked)"), "and its ratio to det_nn on the task (of the same variant where it ran):", "",
+            *table_rows(paper_table, "Compute time (profile paper"), ""],
+        "paper aggregate": [  # the faithful rows
+            *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), ""],
+        "paper diagnostics": diagnostics_rows(paper_table),
+    }
+
+
+def rebuilt(page: str, generated: dict[str, list[str]] | None = None) -> str:
+    """`page` with every generated block it holds rebuilt from the published files."""
+    generated = blocks() if generated is None else generated
+    for name in block_names(page):
+        if name not in generated:
+            raise ValueError(f"unknown generated block {name!r}; the blocks are {', '.join(generated)}")
+        page = replace_block(page, name, generated[name])
+    return page
+
+
+def caption(text: str, title: str) -> str:
+    """The italic caption line under the markdown table whose heading starts with `title`."""
+    part = text.split(f"### {title}")[1].split("\n### ")[0]
+    return next(line for line in part.splitlines() if line.startswith("_"))
 
 
 def diagnostics_rows(table_md: str) -> list[str]:
@@ -107,9 +144,11 @@ def main() -> None:
     for folder, profile in PLOTTED:
         if cli_main(plot_args(folder, profile, RESULTS / folder)) != 0:
             raise SystemExit(f"plot of results/{folder} failed")
-    readme = REPO / "README.md"
-    readme.write_text(readme_blocks(readme.read_text()))
-    print("rebuilt README.md's generated blocks")
+    generated = blocks()
+    for name, names in PAGES.items():
+        page = REPO / name
+        page.write_text(rebuilt(page.read_text(), generated))
+        print(f"rebuilt {name}'s generated blocks: {', '.join(names)}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """The committed results are the project's own output: `table` on each committed store gives the committed files,
-and the README quotes the generated tables (the quick returns, the comparison with the paper), not numbers typed by hand."""
+and the README and the documentation's pages quote them in generated blocks (the headline comparison with the paper,
+the quick returns, the planners, the paper profile's tables), not numbers typed by hand."""
 
 from __future__ import annotations
 
@@ -34,20 +35,22 @@ def test_publish_plots_figure1_as_png_and_pdf_from_the_committed_store(tmp_path,
     assert "figure1 caption:" in capsys.readouterr().out
 
 
-def test_readme_blocks_are_rebuilt_from_the_published_files():
-    readme = (REPO / "README.md").read_text()
-    assert publish.readme_blocks(readme) == readme, (
-        "README.md's generated blocks are not the published tables' rows; run `python results/publish.py`")
+@pytest.mark.parametrize("page", publish.PAGES)
+def test_pages_quote_the_published_tables_in_generated_blocks(page):
+    """Each page holds the generated blocks publish.py writes there, and they are the published tables' rows."""
+    text = (REPO / page).read_text()
+    assert publish.block_names(text) == list(publish.PAGES[page]), f"{page} does not hold the blocks publish.PAGES names"
+    assert publish.rebuilt(text) == text, (
+        f"{page}'s generated blocks are not the published tables' rows; run `python results/publish.py`")
 
 
-def test_readme_quotes_the_generated_tables():
-    readme = (REPO / "README.md").read_text()
-    paper = RESULTS / "paper"
-    rows = table_rows((paper / "comparison.md").read_text()) + table_rows((paper / "table.md").read_text(), "Compute time")
-    quick = (RESULTS / "quick" / "table.md").read_text()
-    rows += table_rows(quick, "Returns") + table_rows(quick, "Aggregate over tasks")
-    rows += table_rows(quick, "Probability of improvement")
-    for profile in ("quick", "paper"):
-        rows += table_rows((RESULTS / "planners" / f"table_{profile}.md").read_text(), "Returns")
-    missing = [line for line in rows if line not in readme.splitlines()]
-    assert not missing, f"README.md lacks these rows of results/paper/comparison.md and the table.md files: {missing}"
+def test_every_generated_block_is_on_a_page():
+    placed = [name for names in publish.PAGES.values() for name in names]
+    assert sorted(placed) == sorted(publish.blocks()), "a generated block is on no page, or on two"
+
+
+def test_an_unknown_or_unclosed_block_is_an_error():
+    with pytest.raises(ValueError, match="unknown generated block 'nonesuch'"):
+        publish.rebuilt("<!-- nonesuch: begin -->\n<!-- nonesuch: end -->\n")
+    with pytest.raises(ValueError, match="no generated block 'headline'"):
+        publish.rebuilt("<!-- headline: begin -->\n")

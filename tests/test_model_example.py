@@ -1,12 +1,12 @@
-"""The README's "Benchmark your own model" example, taken from the README itself: it keeps the model contract, and
-it runs as the README says, from the folder holding it, uninstalled."""
+"""The model example of "Your own model, task and planner" (docs/your-own.md), taken from the page itself: it keeps
+the model contract, and a name that is not module:Class is one clear error. tests/test_docs.py runs the page's
+commands with it, from the folder holding it, uninstalled."""
 
 from __future__ import annotations
 
 import os
 import re
 import shutil
-import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -15,24 +15,24 @@ import pytest
 
 from mbrl_mujoco.testing import check_model
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+PAGE = Path(__file__).resolve().parent.parent / "docs" / "your-own.md"
 CLI = shutil.which("mbrl-mujoco", path=str(Path(sys.executable).parent)) or shutil.which("mbrl-mujoco")
 SMALL = ["--profile", "quick", "--episodes", "2", "--set", "planner.n_sequences=20", "--set", "planner.horizon=4",
          "--threads", "1"]
 
 
-def readme_example() -> str:
-    """The first python block of the README's section "Benchmark your own model"."""
-    section = README.read_text().split("### Benchmark your own model", 1)[1]
+def page_example() -> str:
+    """The first python block of the page's section "Your own model"."""
+    section = PAGE.read_text().split("## Your own model", 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.DOTALL)[1]
 
 
 @pytest.fixture
 def folder(tmp_path) -> Path:
-    """A folder holding the README's model as mypkg/ridge.py, as a newcomer would save it."""
+    """A folder holding the page's model as mypkg/ridge.py, as a newcomer would save it."""
     (tmp_path / "mypkg").mkdir()
     (tmp_path / "mypkg" / "__init__.py").write_text("")
-    (tmp_path / "mypkg" / "ridge.py").write_text(readme_example())
+    (tmp_path / "mypkg" / "ridge.py").write_text(page_example())
     return tmp_path
 
 
@@ -44,25 +44,9 @@ def cli(folder: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([CLI, *args], cwd=folder, env=env, capture_output=True, text=True, timeout=300)
 
 
-def test_the_readme_model_keeps_the_contract(folder, monkeypatch):
+def test_the_page_model_keeps_the_contract(folder, monkeypatch):
     monkeypatch.syspath_prepend(str(folder))
     check_model("mypkg.ridge:Ridge")
-
-
-def test_the_readme_command_runs_the_model_from_its_folder(folder):
-    done = cli(folder, "run", "--model", "mypkg.ridge:Ridge", "--env", "pendulum", "--n-seeds", "1", "--no-store",
-               "--no-progress", *SMALL)
-    assert done.returncode == 0, done.stderr
-    assert "Ridge" in done.stdout
-
-
-def test_bench_workers_find_the_model_in_the_folder(folder):
-    db = folder / "results.db"
-    done = cli(folder, "bench", "--models", "mypkg.ridge:Ridge", "--envs", "pendulum", "--seeds", "0",
-               "--workers", "1", "--results", str(db), *SMALL)
-    assert done.returncode == 0, done.stderr + done.stdout
-    with sqlite3.connect(f"{db.as_uri()}?mode=ro", uri=True) as conn:
-        assert conn.execute("SELECT model, status FROM runs").fetchall() == [("mypkg.ridge:Ridge", "done")]
 
 
 @pytest.mark.parametrize("flag, name", [("--model", ".ridge:Ridge"), ("--model", "..:Ridge"),
