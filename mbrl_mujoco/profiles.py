@@ -60,7 +60,7 @@ ENSEMBLE_MEMBERS = {"det_ensemble": 5, "anchored_ensemble": 5, "prob_ensemble": 
 
 # The quick profile, per task: (episodes, random-shooting sequences N, planning horizon H, steps per episode or None
 # for the task's full horizon). Chosen by measurement so that one cell of 5 seeds takes about half a minute of one
-# core for most models (see `quick_profile` and the notes in the README).
+# core for most models (see `quick_profile` and the procedure, docs/procedure.md).
 QUICK_PLAN: dict[str, tuple[int, int, int, int | None]] = {
     "pendulum": (5, 60, 15, None),
     "inverted_pendulum": (6, 60, 15, None),

@@ -12,7 +12,7 @@ sequence any iteration drew, as mbrl-lib's optimiser returns by default).
 
 Found on the pendulum swing-up: a mean at the box's edge has no variance there (the bound above), and the warm
 start carries it to the next step, so a plan that saturates the torque can stay saturated, spinning the pendulum.
-`cem_warm_start=false` is the check (README, "Planners").
+`cem_warm_start=false` is the check (docs/planners.md).
 
 Defaults are PETS's (5 iterations, 10 % elites: 50 of its 500, α = 0.1). Its population is 500 per iteration;
 here the N sequences of a step are shared by the iterations (population N / iterations), so that CEM and random
