@@ -522,7 +522,7 @@ def _episodes(config: RunConfig, observers: Sequence[Observer], task: Task, sim,
 
         tic = time.perf_counter()
         planner.reset()
-        obs = sim.reset([s.reset for s in streams])
+        obs = sim.reset([s.reset for s in streams], episode)
         clock["simulation"] += time.perf_counter() - tic
         for step in range(horizon):
             physics = ep_physics[:, step] = sim.get_state()

@@ -36,6 +36,49 @@ class ObsLayout:
         return len(self.names)
 
 
+@dataclass(frozen=True)
+class BulletWorld:
+    """The PyBullet world a task runs in on the pybullet backend: engine and contact settings. The default emulates
+    MuJoCo's rules where PyBullet's differ (friction as the larger of the pair, no speed clamp), the world of a
+    cross-check between engines; a paper variant whose original environment ran on PyBullet sets what that
+    environment set (`PYBULLET_GYM_STADIUM`)."""
+
+    link_damping: float = 0.0
+    """Bullet's linear and angular damping of every link (its default is 0.04)."""
+    contact_erp: float | None = None
+    """Error reduction of contacts per physics step (`setDefaultContactERP`); None: PyBullet's default (0.2)."""
+    solver_iterations: int | None = None
+    """Iterations of Bullet's constraint solver per physics step; None: PyBullet's default (50)."""
+    substeps: bool = False
+    """True: one `stepSimulation` per control step, made of `frame_skip` sub-steps, under the torques sent before
+    it (`fixedTimeStep` = dt, `numSubSteps` = frame_skip). False: one call per physics step, with the joints'
+    passive forces and the armature's correction sent before each; only then can those be emulated."""
+    max_joint_speed: float = 1e4
+    """Bullet clamps joint speeds at this after each step (its default is 100; MuJoCo clamps none)."""
+    friction: tuple[float, float] | None = None
+    """(floor, links) lateral friction, combined by Bullet's product; None: MuJoCo's geom frictions, with the
+    larger of a pair emulated (each link gets max(its own, the floor's), the floor 1)."""
+    floor_restitution: float = 0.0
+    """The floor's restitution (Bullet combines the pair's by their product)."""
+    floor_rolling: tuple[float, int] = (0.0, 1)
+    """(rolling and spinning friction of the floor, the reset from which it holds, counted from 1)."""
+    frames_at_origin: bool = False
+    """Each link's frame at the world origin where loaded, as PyBullet's loader places them for a file in MJCF's
+    global coordinates (pybullet-gym's hopper); False: at its hinge. Bullet's contact breaking threshold grows
+    with a link's shape's distance from its frame, so this decides where contacts are found."""
+
+
+PYBULLET_GYM_STADIUM = BulletWorld(
+    link_damping=0.04, contact_erp=0.9, solver_iterations=5, substeps=True, max_joint_speed=100.0,
+    friction=(0.8, 0.8), floor_restitution=0.5,
+)
+"""pybullet-gym's walkers' world (benelot/pybullet-gym bc68201, `envs/`): `World.clean_everything`
+(roboschool/scenes/scene_bases.py) sets contact ERP 0.9, 5 solver iterations and 4 sub-steps of 0.0165/4 in one
+0.0165 s step; `StadiumScene` gives the floor lateral friction 0.8 and restitution 0.5; the links keep the MJCF's
+friction 0.8, restitution 0 and Bullet's default link damping and joint-speed clamp (measured with
+`getDynamicsInfo` and `getPhysicsEngineParameters` on PyBullet 3.2.7)."""
+
+
 class Task(abc.ABC):
     """One benchmark task. Subclasses set the class variables and implement the abstract methods.
 
@@ -61,10 +104,9 @@ class Task(abc.ABC):
     """Episodes per run, the first one random (the paper's Table 2)."""
     reward_formula: ClassVar[str]
     """The paper's Table 3 formula, as text."""
-    bullet_link_damping: ClassVar[float] = 0.0
-    """Bullet's linear and angular damping of every link on the PyBullet backend: 0 for models whose MuJoCo
-    physics has none; Bullet's default 0.04 for a paper variant whose MuJoCo model reproduces that damping (which
-    pybullet-gym left on)."""
+    bullet_world: ClassVar[BulletWorld] = BulletWorld()
+    """The world of the pybullet backend: the default emulates MuJoCo's rules; a paper variant sets its original
+    environment's (the cart-poles only its link damping 0.04, which their MJCF's drag spheres reproduce)."""
     model_width: ClassVar[tuple[int, int]] = (2, 200)
     """(layers, width) of every NN model on this task in the paper profile, for a task outside the paper's Table 4
     (a plugin); the paper's tasks take theirs from the NN classes' `paper_hidden` (Table 4)."""

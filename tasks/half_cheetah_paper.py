@@ -3,8 +3,11 @@ on MuJoCo."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 
+from mbrl_mujoco.tasks.base import PYBULLET_GYM_STADIUM
 from mbrl_mujoco.tasks.walker_paper import PaperWalker
 from mbrl_mujoco.tasks.half_cheetah import HalfCheetah
 
@@ -111,6 +114,9 @@ class HalfCheetahPaper(PaperWalker):
     reward_formula = "ẋ - 0.1‖a‖²"
 
     joints = ("rootx", "rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
+    bullet_world = replace(PYBULLET_GYM_STADIUM, floor_rolling=(0.1, 2))
+    """pybullet-gym's stadium, with the floor's rolling and spinning friction 0.1 from the second reset on (see the
+    notes)."""
 
     def reward_terms(self, obs: torch.Tensor, act: torch.Tensor) -> dict[str, torch.Tensor]:
         return {

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 
+from mbrl_mujoco.tasks.base import PYBULLET_GYM_STADIUM
 from mbrl_mujoco.tasks.walker_paper import PaperWalker
 from mbrl_mujoco.tasks.hopper import Hopper
 
@@ -111,6 +114,8 @@ class HopperPaper(PaperWalker):
     reward_formula = "ẋ - 0.1‖a‖² - 3h² + 1, h = obs 0 (PyBullet's rootz, -0.04 standing)"
 
     joints = ("rootx", "rootz", "rooty", "thigh", "leg", "foot")
+    bullet_world = replace(PYBULLET_GYM_STADIUM, frames_at_origin=True)
+    """pybullet-gym's stadium, with the link frames where its hopper file (`coordinate="global"`) put them."""
     max_obs_speed = 10.0
     """Observed velocities are clipped to ±this (`hopper.py:24`)."""
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mbrl_mujoco.tasks.base import BulletWorld
 from mbrl_mujoco.tasks.inverted_double_pendulum import InvertedDoublePendulum
 
 
@@ -87,7 +88,7 @@ class InvertedDoublePendulumPaper(InvertedDoublePendulum):
     translate fluid forces, so on that backend this task runs without the link damping.
     """
 
-    bullet_link_damping = 0.04  # Bullet's default, left on by pybullet-gym; the MJCF's drag spheres reproduce it
+    bullet_world = BulletWorld(link_damping=0.04)  # Bullet's default, left on by pybullet-gym; the MJCF's drag spheres reproduce it
     variant = "paper"
     xml_file = "inverted_double_pendulum_paper.xml"
     gym_id = "mbrl_mujoco/InvertedDoublePendulumPaper-v0"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mbrl_mujoco.tasks.base import BulletWorld
 from mbrl_mujoco.tasks.inverted_pendulum import InvertedPendulum
 
 
@@ -85,7 +86,7 @@ class InvertedPendulumPaper(InvertedPendulum):
     - The observation uses qpos and qvel only.
     """
 
-    bullet_link_damping = 0.04  # Bullet's default, left on by pybullet-gym; the MJCF's drag spheres reproduce it
+    bullet_world = BulletWorld(link_damping=0.04)  # Bullet's default, left on by pybullet-gym; the MJCF's drag spheres reproduce it
     variant = "paper"
     xml_file = "inverted_pendulum_paper.xml"
     gym_id = "mbrl_mujoco/InvertedPendulumPaper-v0"

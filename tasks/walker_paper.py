@@ -1,5 +1,6 @@
 """What pybullet-gym's planar walkers share (`WalkerBase`), as the paper variants of the hopper and half-cheetah
-rebuild it: every joint reset uniformly, the observation qpos[1:] and qvel of the joints as PyBullet reads them."""
+rebuild it: every joint reset uniformly, the observation qpos[1:] and qvel of the joints as PyBullet reads them, and
+MuJoCo's contacts made to push a foot out of the floor as Bullet's contact ERP 0.9 does."""
 
 from __future__ import annotations
 
@@ -8,6 +9,17 @@ from typing import ClassVar
 import numpy as np
 
 from mbrl_mujoco.tasks.base import Task
+
+
+CONTACTS = ("erp", "stiff")
+"""The MuJoCo contact laws of the paper walkers: `erp` (default) pushes a foot that starts inside the floor out as
+pybullet-gym's contact ERP 0.9 does; `stiff` is the earlier law, critically damped over two timesteps."""
+
+LAUNCH_ERP = 0.75
+"""The fraction of a penetration depth d that MuJoCo's `erp` contacts turn into a separating speed in one physics
+step h: stiffness LAUNCH_ERP / h² and damping 1 / h (solref's direct form), impedance 0.99-0.9999. Bullet's own
+ERP is 0.9, but its 5 solver iterations and sub-steps deliver less: 0.75 gives the launch speeds and heights that
+pybullet-gym's world gives on the same resets (benchmarks/walkers_world.py)."""
 
 
 class PaperWalker(Task):
@@ -19,8 +31,15 @@ class PaperWalker(Task):
     max_obs_speed: ClassVar[float | None] = None
     """Observed velocities are clipped to ±this where the robot does so (the hopper, `hopper.py:24`)."""
 
-    def __init__(self):
+    def __init__(self, contacts: str = "erp"):
+        if contacts not in CONTACTS:
+            raise ValueError(f"unknown contacts {contacts!r}; valid: {', '.join(CONTACTS)}")
+        self.contacts = contacts
         m = self.model
+        if contacts == "erp":
+            h = m.opt.timestep
+            m.geom_solref[:] = (-LAUNCH_ERP / h**2, -1.0 / h)
+            m.geom_solimp[:, :3] = (0.99, 0.9999, 0.001)
         self._qpos = np.array([int(m.joint(j).qposadr[0]) for j in self.joints])
         self._qvel = np.array([int(m.joint(j).dofadr[0]) for j in self.joints])
 

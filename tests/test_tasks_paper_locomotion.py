@@ -21,6 +21,7 @@ import torch
 
 from mbrl_mujoco.sim import make_sim
 from mbrl_mujoco.tasks import get_task, task_class, task_variants
+from mbrl_mujoco.tasks.walker_paper import CONTACTS
 
 TASKS = ("hopper", "half_cheetah")
 
@@ -59,8 +60,8 @@ JOINTS = {
 }
 
 
-def paper(name: str):
-    return get_task(name, "paper")
+def paper(name: str, **options):
+    return get_task(name, "paper", **options)
 
 
 def fresh_model(task) -> mujoco.MjModel:
@@ -222,16 +223,19 @@ def test_reward_terms_sum_to_the_papers_formula(name):
     torch.testing.assert_close(task.reward(obs, act), expected, rtol=1e-15, atol=1e-15)
 
 
-def test_hopper_standing_reads_minus_four_centimetres_and_costs_almost_nothing():
+@pytest.mark.parametrize("contacts", CONTACTS)
+def test_hopper_standing_reads_minus_four_centimetres_and_costs_almost_nothing(contacts):
     """Dropped from the loaded pose with zero action, observation 0 settles at -0.040 before the hopper tips over
-    (PyBullet, measured on pybullet-gym's hopper: -0.0399 to -0.0400 on steps 11-16)."""
-    task = paper("hopper")
+    (PyBullet, measured on pybullet-gym's hopper: -0.0399 to -0.0400 on steps 11-16); the `erp` contacts, stiff
+    but not damped past the inelastic, wobble 1 mm on the way."""
+    task = paper("hopper", contacts=contacts)
     m, d = task.model, mujoco.MjData(task.model)
     heights = []
     for _ in range(17):
         mujoco.mj_step(m, d, task.frame_skip)
         heights.append(task.observation(d.qpos, d.qvel, d.sensordata)[0])
-    np.testing.assert_allclose(heights[10:], -0.040, atol=5e-4)
+    np.testing.assert_allclose(heights[10:], -0.040, atol=1.5e-3 if contacts == "erp" else 5e-4)
+    np.testing.assert_allclose(heights[12:], -0.040, atol=5e-4)
     obs = torch.zeros(task.obs_dim, dtype=torch.float64)
     obs[0] = heights[-1]
     assert float(task.reward_terms(obs, torch.zeros(3))["height"]) == pytest.approx(-3 * 0.04**2, rel=0.03)
@@ -421,7 +425,8 @@ def test_hopper_standing_height_equals_pybullets(world):
     theirs = world(task).run(start, actions)[11:, 0]
     ours = mujoco_run(task, start, actions)[11:, 0]
     np.testing.assert_allclose(theirs, -0.040, atol=5e-4)
-    np.testing.assert_allclose(ours, theirs, atol=5e-4)
+    np.testing.assert_allclose(ours, theirs, atol=1e-3)  # the erp contacts' 1 mm wobble on landing (step 12)
+    np.testing.assert_allclose(ours[1:], theirs[1:], atol=5e-4)
 
 
 def test_a_joint_driven_into_its_limit_stops_and_recovers_like_pybullets(world):

@@ -24,8 +24,10 @@ class BatchedSim(abc.ABC):
         self.n_copies = n_copies
 
     @abc.abstractmethod
-    def reset(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        """Draw each copy's initial state from its own generator; returns observations `(S × obs_dim)`."""
+    def reset(self, rngs: Sequence[np.random.Generator], episode: int | None = None) -> np.ndarray:
+        """Draw each copy's initial state from its own generator; returns observations `(S × obs_dim)`. `episode`,
+        the episode's index in its run (from 0), matters only to a world that changes between resets (the PyBullet
+        half cheetah's floor); None counts this simulator's resets instead."""
 
     @abc.abstractmethod
     def step(self, actions: np.ndarray) -> np.ndarray:

@@ -109,7 +109,7 @@ class MujocoSim(BatchedSim):
 
     # ---------------------------------------------------------------- the S copies
 
-    def reset(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    def reset(self, rngs: Sequence[np.random.Generator], episode: int | None = None) -> np.ndarray:
         if len(rngs) != self.n_copies:
             raise ValueError(f"reset needs one generator per copy ({self.n_copies}), got {len(rngs)}")
         starts = [self.task.reset_state(rng) for rng in rngs]  # drawn first, so a failing draw changes nothing

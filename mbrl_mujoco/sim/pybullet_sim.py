@@ -70,6 +70,7 @@ import numpy as np
 
 from mbrl_mujoco.sim.base import BatchedSim
 from mbrl_mujoco.tasks import Task
+from mbrl_mujoco.tasks.base import BulletWorld
 
 INSTALL_HINT = 'the pybullet backend needs PyBullet: pip install "mbrl-mujoco[pybullet]" (or: pip install pybullet)'
 
@@ -81,8 +82,6 @@ _GEOM_TYPES = {  # MuJoCo geom type -> (MJCF name, number of size entries PyBull
     int(mujoco.mjtGeom.mjGEOM_BOX): ("box", 3),
 }
 _JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_SLIDE): "slide", int(mujoco.mjtJoint.mjJNT_HINGE): "hinge"}
-_MAX_JOINT_SPEED = 1e4
-"""PyBullet clamps joint speeds at 100 by default; MuJoCo does not clamp, so the clamp is moved out of reach."""
 
 
 @contextlib.contextmanager
@@ -130,9 +129,10 @@ def _rotation(quat: np.ndarray) -> np.ndarray:
     return mat.reshape(3, 3)
 
 
-def flat_mjcf(model: mujoco.MjModel) -> str:
+def flat_mjcf(model: mujoco.MjModel, frames_at_origin: bool = False) -> str:
     """An MJCF text that PyBullet's loader reads as MuJoCo compiled `model`: explicit attributes only, angles in
-    radians, MuJoCo's inertials, each body's frame at its hinge's anchor, joint ranges relative to `qpos0` (PyBullet
+    radians, MuJoCo's inertials, each body's frame at its hinge's anchor (or, with `frames_at_origin`, at the world
+    origin where the model is loaded, its joints away from it), joint ranges relative to `qpos0` (PyBullet
     ignores `ref`), no actuators, sensors, lights or materials. Collision masks are written as 1/1 here and set
     pair by pair after loading."""
     anchor = np.zeros((model.nbody, 3))  # each body's frame is moved to its hinge's anchor, in body coordinates
@@ -146,6 +146,10 @@ def flat_mjcf(model: mujoco.MjModel) -> str:
             if hinges[body] > 1 and not np.allclose(model.jnt_pos[j], anchor[body]):
                 raise ValueError(f"body {model.body(body).name!r} has hinges at different anchors, unsupported")
             anchor[body] = model.jnt_pos[j]
+    if frames_at_origin:  # every link's frame at the world origin where loaded, its joints away from it
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        anchor = np.einsum("bji,bj->bi", data.xmat.reshape(-1, 3, 3), -data.xpos)
 
     lines = ['<mujoco model="flat">', '  <compiler angle="radian" inertiafromgeom="false"/>', "  <worldbody>"]
 
@@ -170,7 +174,7 @@ def flat_mjcf(model: mujoco.MjModel) -> str:
                 limits = f' limited="true" range="{_fmt(model.jnt_range[j] - model.qpos0[model.jnt_qposadr[j]])}"'
             lines.append(
                 f'{indent}  <joint name="mj_joint_{j}" type="{_JOINT_TYPES[int(model.jnt_type[j])]}" '
-                f'axis="{_fmt(model.jnt_axis[j])}" pos="0 0 0"{limits}/>'
+                f'axis="{_fmt(model.jnt_axis[j])}" pos="{_fmt(model.jnt_pos[j] - anchor[b])}"{limits}/>'
             )
         lines.append(
             f'{indent}  <inertial pos="{_fmt(model.body_ipos[b] - anchor[b])}" quat="{_fmt(model.body_iquat[b])}" '
@@ -211,11 +215,11 @@ class StateLayout:
 class _Physics:
     """Everything about a task's model that the PyBullet copies need, read from MuJoCo's compiled model once."""
 
-    def __init__(self, model: mujoco.MjModel, *, link_damping: float = 0.0):
+    def __init__(self, model: mujoco.MjModel, world: BulletWorld, frame_skip: int):
         self.model = model
-        self.link_damping = link_damping
-        """Bullet's linear and angular damping of every link (the task's `bullet_link_damping`)."""
-        self.xml = flat_mjcf(model)
+        self.world = world
+        self.frame_skip = frame_skip
+        self.xml = flat_mjcf(model, world.frames_at_origin)
         self.timestep = float(model.opt.timestep)
         self.gravity = model.opt.gravity.copy()
         self.qpos0 = model.qpos0.copy()
@@ -228,6 +232,12 @@ class _Physics:
         self.actuator_dof, self.gear = self._actuators(model)
         self.limit_sensors = self._sensors(model)
         self.collide = self._body_pairs(model)
+        passive = self.damping.any() or self.stiffness.any() or self.armature.any() or self.limit_sensors
+        if world.substeps and passive:
+            raise ValueError(
+                "a world of sub-steps (BulletWorld.substeps) cannot emulate joint damping, stiffness, armature or "
+                "limit sensors, which need torques sent before every physics step; this model has some"
+            )
 
     @staticmethod
     def _actuators(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -292,10 +302,17 @@ class _World:
         if self.client < 0:
             raise RuntimeError("pybullet.connect(DIRECT) failed")
         cid = self.client
+        world = physics.world
         pb.setGravity(*physics.gravity, physicsClientId=cid)
+        substeps = physics.frame_skip if world.substeps else 0
         pb.setPhysicsEngineParameter(
-            fixedTimeStep=physics.timestep, numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=cid
+            fixedTimeStep=physics.timestep * max(substeps, 1), numSubSteps=substeps, deterministicOverlappingPairs=0,
+            physicsClientId=cid,
         )
+        if world.solver_iterations is not None:
+            pb.setPhysicsEngineParameter(numSolverIterations=world.solver_iterations, physicsClientId=cid)
+        if world.contact_erp is not None:
+            pb.setDefaultContactERP(world.contact_erp, physicsClientId=cid)
         with tempfile.TemporaryDirectory(prefix="mbrl_mujoco_pybullet_") as folder:
             path = os.path.join(folder, "model.xml")
             with open(path, "w") as f:
@@ -338,30 +355,44 @@ class _World:
         self.qvel = np.zeros(model.nv)
         self.sensordata = np.zeros(model.nsensordata)
         self.time = 0.0
+        self._fresh = pb.saveState(physicsClientId=cid)  # the world as loaded: no contact remembered
+
+    def begin(self, reset: int) -> None:
+        """Start an episode, the world's `reset`-th (from 1): as loaded, no contact remembered (pybullet-gym
+        restores its saved state at every reset), with the floor's rolling friction of that reset."""
+        pb, cid = self.pb, self.client
+        pb.restoreState(self._fresh, physicsClientId=cid)
+        rolling, first = self.phys.world.floor_rolling
+        rolling = rolling if reset >= first else 0.0
+        for body, _ in self._world_geoms:
+            pb.changeDynamics(body, -1, rollingFriction=rolling, spinningFriction=rolling, physicsClientId=cid)
 
     def _configure(self, bodies: Sequence[int], links: dict[int, tuple[int, int]]) -> None:
-        pb, cid, model = self.pb, self.client, self.phys.model
+        pb, cid, model, world = self.pb, self.client, self.phys.model, self.phys.world
         friction = model.geom_friction[:, 0]
-        world_friction = {}
-        damping = self.phys.link_damping
-        for body in bodies:  # the task's damping of link velocities (Bullet's default 0.04 only where asked), no sleeping
+        damping = world.link_damping
+        for body in bodies:  # the world's damping of link velocities, no sleeping
             pb.changeDynamics(body, -1, linearDamping=damping, angularDamping=damping, physicsClientId=cid)
             pb.changeDynamics(body, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
             for j in range(pb.getNumJoints(body, physicsClientId=cid)):
                 pb.changeDynamics(
-                    body, j, jointDamping=0.0, maxJointVelocity=_MAX_JOINT_SPEED, lateralFriction=0.0, physicsClientId=cid
+                    body, j, jointDamping=0.0, maxJointVelocity=world.max_joint_speed, lateralFriction=0.0,
+                    physicsClientId=cid,
                 )
-        for body, geom in self._world_geoms:
-            pb.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=cid)
-            world_friction[geom] = friction[geom]
-        top_world = max(world_friction.values(), default=0.0)
+        if world.friction is None:  # Bullet multiplies the two frictions, MuJoCo takes the larger: with the floor at 1, max(own, floor)
+            floor = 1.0
+            top_world = max((friction[geom] for _, geom in self._world_geoms), default=0.0)
+            link_friction = {b: float(max(friction[model.geom_bodyid == b].max(initial=0.0), top_world)) for b in links}
+        else:
+            floor = world.friction[0]
+            link_friction = dict.fromkeys(links, world.friction[1])
+        for body, _ in self._world_geoms:
+            pb.changeDynamics(body, -1, lateralFriction=floor, restitution=world.floor_restitution, physicsClientId=cid)
         for b in range(1, model.nbody):
             body, link = links[b]
-            own = friction[model.geom_bodyid == b]
-            # Bullet multiplies the two frictions, MuJoCo takes the larger: with the world at 1, max(own, world)
             pb.changeDynamics(
                 body, link, mass=float(model.body_mass[b]), localInertiaDiagonal=model.body_inertia[b].tolist(),
-                lateralFriction=float(max(own.max(initial=0.0), top_world)), physicsClientId=cid,
+                lateralFriction=link_friction[b], physicsClientId=cid,
             )
 
     def _set_collisions(self, links: dict[int, tuple[int, int]]) -> None:
@@ -402,15 +433,26 @@ class _World:
 
     # ------------------------------------------------------------------------------------------- stepping
 
-    def step(self, ctrl: np.ndarray, n_steps: int) -> None:
-        """`n_steps` physics steps under controls `ctrl (nu)` (already clipped); the sensors after the last."""
+    def step(self, ctrl: np.ndarray) -> None:
+        """One control step under controls `ctrl (nu)` (already clipped); the sensors after its last physics step."""
         phys = self.phys
-        for k in range(n_steps):
+        if phys.world.substeps:  # one call, frame_skip sub-steps under the same torques
+            force = np.zeros(len(self.qvel))
+            np.add.at(force, phys.actuator_dof, phys.gear * ctrl)
+            for body, indices, dofs in self.groups:
+                self.pb.setJointMotorControlArray(
+                    body, indices, self.pb.TORQUE_CONTROL, forces=force[dofs].tolist(), physicsClientId=self.client
+                )
+            self.pb.stepSimulation(physicsClientId=self.client)
+            self._read()
+            self.time += phys.frame_skip * phys.timestep
+            return
+        for k in range(phys.frame_skip):
             force = np.zeros(len(self.qvel))
             np.add.at(force, phys.actuator_dof, phys.gear * ctrl)
             dof_q = self.qpos[phys.dof_qpos]
             force -= phys.damping * self.qvel + phys.stiffness * (dof_q - phys.qpos_spring)
-            last = k == n_steps - 1
+            last = k == phys.frame_skip - 1
             sensing = last and bool(phys.limit_sensors)
             dynamics = [self._send(body, indices, dofs, force, sensing) for body, indices, dofs in self.groups]
             qvel_before = self.qvel.copy()
@@ -418,7 +460,7 @@ class _World:
             self._read()
             if sensing:
                 self._sense(dynamics, qvel_before)
-        self.time += n_steps * phys.timestep
+        self.time += phys.frame_skip * phys.timestep
 
     def _send(self, body: int, indices: list[int], dofs: np.ndarray, force: np.ndarray, sensing: bool):
         """Send the joint torques of one multibody (armature emulated); returns (M, c, τ') when needed later."""
@@ -464,11 +506,11 @@ class PybulletSim(BatchedSim):
     def __init__(self, task: Task, n_copies: int):
         super().__init__(task, n_copies)
         self.pb = import_pybullet()
-        self.physics = _Physics(task.model, link_damping=task.bullet_link_damping)
+        self.physics = _Physics(task.model, task.bullet_world, int(task.frame_skip))
         self.layout = StateLayout.of(task.model)
         self.nstate = self.layout.size
-        self._frame_skip = int(task.frame_skip)
         self._dt = float(task.dt)
+        self._resets = 0  # the copies' resets so far (the world's reset number is this + 1)
         self._worlds = [_World(self.pb, self.physics) for _ in range(n_copies)]
         self._scratch: _World | None = None  # the rollout client, made on first use
         self._clients = list(self._worlds)  # every client to disconnect, the scratch one included once made
@@ -476,12 +518,16 @@ class PybulletSim(BatchedSim):
 
     # ---------------------------------------------------------------- the S copies
 
-    def reset(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    def reset(self, rngs: Sequence[np.random.Generator], episode: int | None = None) -> np.ndarray:
         if len(rngs) != self.n_copies:
             raise ValueError(f"reset needs one generator per copy ({self.n_copies}), got {len(rngs)}")
+        if episode is not None and episode < 0:
+            raise ValueError(f"episode must be an index from 0, got {episode}")
         starts = [self.task.reset_state(rng) for rng in rngs]  # drawn first, so a failing draw changes nothing
+        self._resets = self._resets + 1 if episode is None else episode + 1
         sensors = np.zeros(self.task.model.nsensordata)
         for world, (qpos, qvel) in zip(self._worlds, starts):
+            world.begin(self._resets)
             world.write(np.asarray(qpos, float), np.asarray(qvel, float), sensors, 0.0)
         return self.observation()
 
@@ -534,6 +580,7 @@ class PybulletSim(BatchedSim):
         qvel = np.empty((batch, horizon, self.task.model.nv))
         sensordata = np.empty((batch, horizon, self.task.model.nsensordata))
         for b in range(batch):
+            world.begin(max(self._resets, 1))  # each sequence from a world that remembers no contact
             self._write_row(world, states[b])
             for t in range(horizon):
                 self._control_step(world, actions[b, t])
@@ -549,7 +596,7 @@ class PybulletSim(BatchedSim):
     # ---------------------------------------------------------------- helpers
 
     def _control_step(self, world: _World, action: np.ndarray) -> None:
-        world.step(action, self._frame_skip)
+        world.step(action)
         if self.task.post_step is not None:
             self.task.post_step(world.qpos, world.qvel, self._dt)
             world.write(world.qpos.copy(), world.qvel.copy(), world.sensordata.copy(), world.time)
