@@ -93,14 +93,15 @@ class HalfCheetahPaper(PaperWalker):
       than 0.04 rad past its limit where it is, blocked outward but never pushed back (Bullet's split-impulse
       branch, whose position correction multibody limits never apply; measured), until it moves inside (measured:
       within 2–4 steps under random actions). MuJoCo pushes it inside within a few steps. Not expressible in MuJoCo.
-    - Contacts and limits: Bullet's are hard; MuJoCo's are made stiff (`solref` of two timesteps). Free flight away
-      from limits agrees with PyBullet to 1e-6 (tests/test_tasks_paper_locomotion.py); contacts differ as two
-      engines' do.
-    - Not reproduced: Bullet's default link damping, which pybullet-gym leaves on (each link −0.04·m·(1 + |v|)·v and
-      −0.04·I·(1 + |ω|)·ω; `btMultiBody.cpp`, measured); Bullet's clamp of joint speeds at 100 after constraint
-      impulses; float32 observations.
-    - Random-policy returns, 500 steps, 6 episodes each (the paper's reward): pybullet-gym's own environment
-      −97 ± 29, this task −102 ± 12.
+    - Contacts and limits: Bullet's are hard. MuJoCo's limits are made stiff (`solref` of two timesteps), its
+      contacts as the hopper's (`contacts`: `erp` by default, which throws a foot reset inside the floor out as
+      contact ERP 0.9 does; `stiff`, the earlier law). Free flight away from limits agrees with PyBullet to 1e-6
+      (tests/test_tasks_paper_locomotion.py); contacts differ as two engines' do.
+    - Not reproduced on MuJoCo (the pybullet backend runs them: pybullet-gym's world, `bullet_world`): Bullet's
+      default link damping, which pybullet-gym leaves on (each link −0.04·m·(1 + |v|)·v and −0.04·I·(1 + |ω|)·ω;
+      `btMultiBody.cpp`, measured); Bullet's clamp of joint speeds at 100 after constraint impulses (never
+      reached); the floor's rolling friction 0 in the first episode; float32 observations.
+    - Random-policy returns over 200 episodes of 500 steps: benchmarks/walkers_world.py, on both engines.
     """
 
     name = "half_cheetah"

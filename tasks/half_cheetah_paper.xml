@@ -18,8 +18,10 @@
      floor Bullet multiplies the frictions, 0.8 of the links times 0.8 of the floor, so each geom here carries the
      product 0.64 (MuJoCo keeps the larger of the pair). Rolling and spinning friction 0.08 = 0.1 of the floor times
      0.8 of the links (Bullet's r0·f1 + r1·f0), which the floor had from the second episode on; no restitution (the
-     links' is 0). Contacts and limits are stiff (solref of 2 timesteps; contacts critically damped, limits at
-     damping ratio 1.2, which reproduces Bullet's limit recovery) for Bullet's hard ones.
+     links' is 0). Contacts and limits are stiff for Bullet's hard ones: limits at solref of 2 timesteps, damping
+     ratio 1.2, which reproduces Bullet's limit recovery; contacts as written here are that law critically damped,
+     the task's `contacts="stiff"`, and the task's default `contacts="erp"` replaces it when loaded with the law
+     that throws a foot reset inside the floor out as Bullet's contact ERP 0.9 does (tasks/walker_paper.py).
 -->
 <mujoco model="half_cheetah_paper">
   <include file="common.xml"/>

@@ -87,20 +87,22 @@ class HopperPaper(PaperWalker):
 
     - Contacts and limits: Bullet's are hard (velocity constraints, contact ERP 0.9, limit ERP 0.2 per substep;
       measured: a thigh driven into its limit overshoots 0.023 rad, then the excess shrinks by 0.41 per control
-      step). MuJoCo's are soft; `solref` of two timesteps (contacts critically damped, limits at damping ratio 1.2,
-      which gives Bullet's 0.41 per step) make them stiff. Free flight away from limits agrees with PyBullet to
+      step). MuJoCo's are soft. Limits: `solref` of two timesteps at damping ratio 1.2, which gives Bullet's 0.41
+      per step. Contacts (`contacts`, `walker_paper.py`): `erp`, the default, stiffness LAUNCH_ERP / h² and damping
+      1 / h, so that a foot reset up to 10 cm inside the floor is thrown out as contact ERP 0.9 throws it (about
+      30 % of resets, at up to 10 m/s, benchmarks/walkers_world.py); `stiff`, the earlier law (two timesteps,
+      critically damped), pushes it out at under 3.5 m/s. Free flight away from limits agrees with PyBullet to
       1e-6 (tests/test_tasks_paper_locomotion.py); contacts and limit impacts differ as two engines' do.
     - A joint that starts more than 0.04 rad beyond its limit (the thigh or leg, from the reset) stays there in
       PyBullet, blocked outward but with no push back (Bullet's split-impulse branch, whose position correction
       multibody limits never apply; measured: 0.06 and 0.3 rad stay put), until it moves inside (measured: within
       0–3 steps under random actions). MuJoCo pushes it back within a few steps. Not expressible in MuJoCo.
-    - Not reproduced: Bullet's default link damping, which pybullet-gym leaves on: each link feels
+    - Not reproduced on MuJoCo (the pybullet backend runs them: pybullet-gym's world, `bullet_world`): Bullet's
+      default link damping, which pybullet-gym leaves on: each link feels
       −0.04·m·(1 + |v|)·v at its centre of mass and −0.04·I·(1 + |ω|)·ω (`btMultiBody.cpp`, measured: free
       flight at 1 m/s loses 0.13 % a step). MuJoCo's fluid model cannot give every body both terms with one
       viscosity. Also Bullet's clamp of every joint speed at 100 after constraint impulses, and float32 observations.
-    - Random-policy returns, 500 steps, 6 episodes each (the paper's reward): pybullet-gym's own environment
-      −620 ± 918 (median −257; one episode −2652, tumbled with the hinge point high), this task −203 ± 157
-      (median −212).
+    - Random-policy returns over 200 episodes of 500 steps: benchmarks/walkers_world.py, on both engines.
     """
 
     name = "hopper"

@@ -19,8 +19,10 @@
      multiplies frictions (0.8 of the links times 0.8 of the floor), so each geom here carries the product 0.64, which
      MuJoCo's max rule keeps; no rolling friction and no restitution (the links' restitution is 0). The robot's
      geoms have contype 1 and conaffinity 0, the floor 1 and 1: both engines apply the same OR rule to them, so the
-     robot touches the floor only, the contacts pybullet-gym's flag left (its file has 1/1 on the links). Contacts and limits are stiff (solref of 2 timesteps; contacts critically damped, limits at damping
-     ratio 1.2, which reproduces Bullet's limit recovery) for Bullet's hard constraints.
+     robot touches the floor only, the contacts pybullet-gym's flag left (its file has 1/1 on the links). Contacts and limits are stiff for Bullet's hard ones: limits at solref of 2 timesteps, damping
+     ratio 1.2, which reproduces Bullet's limit recovery; contacts as written here are that law critically damped,
+     the task's `contacts="stiff"`, and the task's default `contacts="erp"` replaces it when loaded with the law
+     that throws a foot reset inside the floor out as Bullet's contact ERP 0.9 does (tasks/walker_paper.py).
 -->
 <mujoco model="hopper_paper">
   <include file="common.xml"/>

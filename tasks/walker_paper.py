@@ -15,11 +15,13 @@ CONTACTS = ("erp", "stiff")
 """The MuJoCo contact laws of the paper walkers: `erp` (default) pushes a foot that starts inside the floor out as
 pybullet-gym's contact ERP 0.9 does; `stiff` is the earlier law, critically damped over two timesteps."""
 
-LAUNCH_ERP = 0.75
+LAUNCH_ERP = 0.6
 """The fraction of a penetration depth d that MuJoCo's `erp` contacts turn into a separating speed in one physics
-step h: stiffness LAUNCH_ERP / h² and damping 1 / h (solref's direct form), impedance 0.99-0.9999. Bullet's own
-ERP is 0.9, but its 5 solver iterations and sub-steps deliver less: 0.75 gives the launch speeds and heights that
-pybullet-gym's world gives on the same resets (benchmarks/walkers_world.py)."""
+step h: stiffness LAUNCH_ERP / h² and damping 1 / h (solref's direct form: an inelastic contact), impedance
+0.99-0.9999. Bullet's own ERP is 0.9, but its 5 solver iterations and sub-steps deliver less, and MuJoCo's soft
+contacts let a landing foot sink deeper: 0.6 is fitted on the hopper to pybullet-gym's world's random-episode
+returns (mean, median, spread and tail) and launch speeds (benchmarks/walkers_world.py); 0.75 matches the launch
+speeds alone better but throws the hopper too high on later landings."""
 
 
 class PaperWalker(Task):

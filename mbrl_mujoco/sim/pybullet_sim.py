@@ -37,6 +37,21 @@ Euler where the task may ask for RK4; contacts and joint limits are PyBullet's h
 constraints, not MuJoCo's soft ones (solref, solimp, limit margins are not translated); PyBullet's MJCF parser
 reads positions and orientations in single precision (body frames agree with MuJoCo's to about 1e-8 m).
 
+## The world
+
+Where PyBullet's rules differ from MuJoCo's, a task's `bullet_world` (`tasks/base.py`, `BulletWorld`) says which
+world it runs in. The default emulates MuJoCo's (friction as the larger of a pair, no joint-speed clamp, no link
+damping, PyBullet's default solver): a cross-check between engines on one model. The paper walkers run in
+pybullet-gym's own world instead, every setting its scene and robots made (`PYBULLET_GYM_STADIUM`): contact ERP
+0.9, 5 solver iterations, one `stepSimulation` of the control period in `frame_skip` sub-steps under the torques
+sent before it, the floor's friction 0.8 and restitution 0.5 and the links' 0.8 (Bullet multiplies), Bullet's
+link damping 0.04 and joint-speed clamp 100, the cheetah's floor's rolling friction from the second reset, the
+hopper's link frames at the world origin as pybullet-gym's file in global coordinates has them. Every world
+starts each episode from its state as loaded (`saveState` / `restoreState`, as pybullet-gym's `reset` does), so no
+contact is remembered from the episode before, and keeps Bullet's own order of contact pairs (sorting them, as
+`deterministicOverlappingPairs` would, changes a solver of 5 iterations' answer). Checked against trajectories
+recorded from pybullet-gym itself: tests/test_pybullet_gym_world.py.
+
 Sensors. The only sensor a task declares is the double pendulum's `jointlimitfrc`. Its PyBullet equivalent is
 the generalised constraint force on the joint's degree of freedom over the last physics step of the control
 step, M q̈ + c − τ' (the joint limit is the only constraint on the slider), as a magnitude like MuJoCo's sensor;
@@ -50,9 +65,10 @@ same alone or beside others. A copy's state row is `[time | qpos (nq) | qvel (nv
 MuJoCo's conventions (`StateLayout`); `state_row` builds one from (qpos, qvel). Without contacts a state row
 restores a copy exactly. With contacts (hopper, cheetah) it does not quite: PyBullet keeps each contact's
 persistent manifold (points found in earlier steps and their impulses, which warm-start the solver) inside the
-engine, out of reach of its API, so a restored copy continues its trajectory to about 1e-10, not bit for bit, and
-a rollout can depend on the scratch client's previous contacts at that level. `rollout` is a Python loop over the B sequences on one scratch client: PyBullet has no
-batched stepping, and this is a cross-check backend, not a planner's inner loop.
+engine, out of reach of its API, so a restored copy continues its trajectory close to, not bit for bit as, the
+copy it was read from. `rollout` is a Python loop over the B sequences on one scratch client, each sequence from
+the world as loaded (no contact remembered), so a rollout never depends on the one before: PyBullet has no
+batched stepping, and planning through it (the oracle) costs a Python call per physics step.
 """
 
 from __future__ import annotations
