@@ -48,9 +48,11 @@ sent before it, the floor's friction 0.8 and restitution 0.5 and the links' 0.8 
 link damping 0.04 and joint-speed clamp 100, the cheetah's floor's rolling friction from the second reset, the
 hopper's link frames at the world origin as pybullet-gym's file in global coordinates has them. Every world
 starts each episode from its state as loaded (`saveState` / `restoreState`, as pybullet-gym's `reset` does), so no
-contact is remembered from the episode before, and keeps Bullet's own order of contact pairs (sorting them, as
-`deterministicOverlappingPairs` would, changes a solver of 5 iterations' answer). Checked against trajectories
-recorded from pybullet-gym itself: tests/test_pybullet_gym_world.py.
+contact is remembered from the episode before. One setting departs from pybullet-gym: contact pairs are sorted
+(`deterministicOverlappingPairs`). Unsorted, Bullet's order of them depends on the process's memory, and a solver
+of 5 iterations answers differently in another order, so pybullet-gym's own cheetah, run twice from the same
+reset, parts from itself after 1 to 61 steps, and so did this backend between calls; sorted, a run is the same on
+every call. Checked against trajectories recorded from pybullet-gym itself: tests/test_pybullet_gym_world.py.
 
 Sensors. The only sensor a task declares is the double pendulum's `jointlimitfrc`. Its PyBullet equivalent is
 the generalised constraint force on the joint's degree of freedom over the last physics step of the control
@@ -322,7 +324,7 @@ class _World:
         pb.setGravity(*physics.gravity, physicsClientId=cid)
         substeps = physics.frame_skip if world.substeps else 0
         pb.setPhysicsEngineParameter(
-            fixedTimeStep=physics.timestep * max(substeps, 1), numSubSteps=substeps, deterministicOverlappingPairs=0,
+            fixedTimeStep=physics.timestep * max(substeps, 1), numSubSteps=substeps, deterministicOverlappingPairs=1,
             physicsClientId=cid,
         )
         if world.solver_iterations is not None:
@@ -395,7 +397,7 @@ class _World:
                     body, j, jointDamping=0.0, maxJointVelocity=world.max_joint_speed, lateralFriction=0.0,
                     physicsClientId=cid,
                 )
-        if world.friction is None:  # Bullet multiplies the two frictions, MuJoCo takes the larger: with the floor at 1, max(own, floor)
+        if world.friction is None:  # Bullet multiplies a pair's frictions, MuJoCo takes the larger: floor 1, links the max
             floor = 1.0
             top_world = max((friction[geom] for _, geom in self._world_geoms), default=0.0)
             link_friction = {b: float(max(friction[model.geom_bodyid == b].max(initial=0.0), top_world)) for b in links}
@@ -452,24 +454,13 @@ class _World:
     def step(self, ctrl: np.ndarray) -> None:
         """One control step under controls `ctrl (nu)` (already clipped); the sensors after its last physics step."""
         phys = self.phys
-        if phys.world.substeps:  # one call, frame_skip sub-steps under the same torques
-            force = np.zeros(len(self.qvel))
-            np.add.at(force, phys.actuator_dof, phys.gear * ctrl)
-            for body, indices, dofs in self.groups:
-                self.pb.setJointMotorControlArray(
-                    body, indices, self.pb.TORQUE_CONTROL, forces=force[dofs].tolist(), physicsClientId=self.client
-                )
-            self.pb.stepSimulation(physicsClientId=self.client)
-            self._read()
-            self.time += phys.frame_skip * phys.timestep
-            return
-        for k in range(phys.frame_skip):
+        calls = 1 if phys.world.substeps else phys.frame_skip  # all sub-steps in one call, or a call per physics step
+        for k in range(calls):
             force = np.zeros(len(self.qvel))
             np.add.at(force, phys.actuator_dof, phys.gear * ctrl)
             dof_q = self.qpos[phys.dof_qpos]
             force -= phys.damping * self.qvel + phys.stiffness * (dof_q - phys.qpos_spring)
-            last = k == phys.frame_skip - 1
-            sensing = last and bool(phys.limit_sensors)
+            sensing = k == calls - 1 and bool(phys.limit_sensors)
             dynamics = [self._send(body, indices, dofs, force, sensing) for body, indices, dofs in self.groups]
             qvel_before = self.qvel.copy()
             self.pb.stepSimulation(physicsClientId=self.client)
