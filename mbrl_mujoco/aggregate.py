@@ -243,3 +243,90 @@ def aggregate_group(cells: Sequence[CellSummary], *, reference: Sequence[str] = 
                                                low=low, high=high)
     return GroupAggregate(profile=cells[0].profile, backend=cells[0].backend, tasks=tasks, rows=rows,
                           improvements=improvements, left_out=left_out, n_resamples=n_resamples, seed=seed)
+
+
+# -- a variant against its faithful row ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A statistic and its 95 % percentile bootstrap interval."""
+
+    value: float
+    low: float
+    high: float
+
+
+def difference_interval(x: Sequence[np.ndarray], y: Sequence[np.ndarray], statistic: Callable[..., np.ndarray], *,
+                        n_resamples: int = AGGREGATE_RESAMPLES, seed: int = AGGREGATE_SEED,
+                        confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """95 % percentile interval of `statistic(x) − statistic(y)` (`iqm`, `mean` of the pooled strata): X's and Y's
+    seeds resampled independently, each within its strata (tasks), as two rows of separate runs are."""
+    rng = np.random.default_rng(seed)
+    a = statistic(stratified_resamples(x, n_resamples, rng), axis=-1)
+    b = statistic(stratified_resamples(y, n_resamples, rng), axis=-1)
+    return percentile_interval(np.asarray(a) - np.asarray(b), confidence)
+
+
+@dataclass(frozen=True)
+class VariantComparison:
+    """A variant `row` against the faithful row of its model, `(model, '')`, on the tasks both ran.
+
+    `return_change[task]`: the change in mean return, the mean of the variant's per-seed mean returns less the
+    faithful row's, its interval from resampling each row's seeds; `seeds`, the fewest seeds of the variant's cells
+    and of the faithful row's on those tasks. Over `tasks`, those where both have oracle-
+    normalised scores: `variant_iqm` and `faithful_iqm`, their IQMs (stratified bootstrap), `score_change`, the
+    change in IQM, and `improvement`, P(variant > faithful); None where the two share no scored task (the oracle,
+    a task without an oracle run)."""
+
+    row: Row
+    return_change: dict[str, Estimate]
+    seeds: tuple[int, int]
+    tasks: tuple[str, ...] = ()
+    variant_iqm: Estimate | None = None
+    faithful_iqm: Estimate | None = None
+    score_change: Estimate | None = None
+    improvement: Estimate | None = None
+
+    @property
+    def faithful(self) -> Row:
+        return (self.row[0], "")
+
+
+def compare_variants(cells: Sequence[CellSummary], variants: Sequence[Row], *,
+                     reference: Sequence[str] = REFERENCE_MODELS, n_resamples: int = AGGREGATE_RESAMPLES,
+                     seed: int = AGGREGATE_SEED) -> list[VariantComparison]:
+    """A `VariantComparison` of each of `variants` (rows with a variant other than '') that shares a task with its
+    model's faithful row in `cells`, in the order of `variants`; the others are left out."""
+    by_key = {(c.env, c.row): c for c in cells}
+    scores, _ = row_scores(cells, reference)
+    out = []
+    for row in variants:
+        faithful = (row[0], "")
+        pairs = {c.env: (c, by_key[(c.env, faithful)]) for c in cells if c.row == row and (c.env, faithful) in by_key}
+        if not row[1] or not pairs:
+            continue
+        changes = {}
+        for env, (mine, theirs) in pairs.items():
+            a, b = seed_returns(mine), seed_returns(theirs)
+            low, high = difference_interval([a], [b], mean, n_resamples=n_resamples, seed=seed)
+            changes[env] = Estimate(float(a.mean() - b.mean()), low, high)
+        seeds = (min(mine.n_seeds for mine, _ in pairs.values()), min(theirs.n_seeds for _, theirs in pairs.values()))
+        tasks = tuple(t for t in pairs if t in scores.get(row, {}) and t in scores.get(faithful, {}))
+        if not tasks:
+            out.append(VariantComparison(row=row, return_change=changes, seeds=seeds))
+            continue
+        x, y = [scores[row][t] for t in tasks], [scores[faithful][t] for t in tasks]
+
+        def estimate(strata):
+            return Estimate(iqm(np.concatenate(strata)),
+                            *stratified_interval(strata, iqm, n_resamples=n_resamples, seed=seed))
+
+        variant_iqm, faithful_iqm = estimate(x), estimate(y)
+        out.append(VariantComparison(
+            row=row, return_change=changes, seeds=seeds, tasks=tasks, variant_iqm=variant_iqm, faithful_iqm=faithful_iqm,
+            score_change=Estimate(variant_iqm.value - faithful_iqm.value,
+                                  *difference_interval(x, y, iqm, n_resamples=n_resamples, seed=seed)),
+            improvement=Estimate(probability_of_improvement(x, y),
+                                 *improvement_interval(x, y, n_resamples=n_resamples, seed=seed))))
+    return out

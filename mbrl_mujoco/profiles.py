@@ -469,6 +469,34 @@ def variant_label(config: RunConfig) -> str:
     return " · ".join(parts)
 
 
+VARIANT_FAMILIES = ("model", "training", "planner", "task", "run")
+"""What a setting of a variant configures, the families of ablations besides the named bundles (VARIANTS): the
+model (`model.*`), its training (`model.train.*`), the planner, the task's options, the run's own fields."""
+
+
+def variant_family(label: str) -> str:
+    """The family of ablations of the variant `label` (`variant_label`'s text): the named bundle it holds (`ours`),
+    else what its settings configure (VARIANT_FAMILIES), several joined by ' + ' in the label's order; '' for the
+    profile's own configuration. Two variants of one family change the same kind of choice, so their figures and
+    tables sit together."""
+    model_fields = {f.name for f in fields(ModelConfig)}
+    run_fields = {f.name for f in fields(RunConfig)}
+
+    def family(part: str) -> str:
+        key = part.split("=", 1)[0]
+        if "=" not in part:  # a bundle's name
+            return key
+        if key.startswith("planner."):
+            return "planner"
+        if key.startswith("train."):  # model.train.*, its `model.` left off by variant_label
+            return "training"
+        if key in model_fields:
+            return "model"
+        return "run" if key in run_fields else "task"  # variant_label leaves `task_options.` off too
+
+    return " + ".join(dict.fromkeys(family(part) for part in label.split(" · ") if part))
+
+
 def held_variants(config: RunConfig) -> tuple[str, ...]:
     """The bundles (VARIANTS) whose every setting `config` already has: a run whose configuration a bundle would
     leave unchanged is also that bundle's run (the oracle with `task_options.variant=gymnasium`, say, is the `ours`

@@ -337,13 +337,25 @@ def figure_aggregate(agg, rows: Sequence[Row]):
     return fig
 
 
-def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[str] = ("png",),
+def write_figures(cells: Sequence[CellSummary], out: Path, *, rows: Sequence[Row] | None = None,
+                  variants: Sequence[Row] | None = None, formats: Sequence[str] = ("png",),
                   prefix: str = "") -> list[Path]:
-    """Figure 1 at two widths (`figure_paper`, FIGURE1_WIDTHS), per-task learning curves, the all-task grid, the
-    compute bars, (two tasks or more) the aggregate over tasks (`figure_aggregate`), and where the cells recorded
-    them the diagnostics against return and the calibration (`trust_figures`) of one (profile, backend) group."""
+    """The figures of one (profile, backend) group. Of `rows` (default: every row of `cells`): Figure 1 at two
+    widths (`figure_paper`, FIGURE1_WIDTHS), per-task learning curves, the all-task grid, the compute marks, (two
+    tasks or more) the aggregate over tasks of their faithful rows (`figure_aggregate`; of them all where none is
+    faithful), and where the cells recorded them the diagnostics against return and the calibration
+    (`trust_figures`). Of `variants` (default: every variant of `cells`), each beside its model's faithful row: a
+    figure per family of ablations and its differences, and the ablations' aggregate (`ablations`)."""
+    from mbrl_mujoco.aggregate import aggregate_group
+    from mbrl_mujoco.viz.ablations import ablation_figures
+    from mbrl_mujoco.viz.tables import REFERENCE_MODELS
+    from mbrl_mujoco.viz.trust_figures import trust_figures
+
+    every = cells
+    rows = list(dict.fromkeys(c.row for c in cells)) if rows is None else list(rows)
+    cells = [c for c in cells if c.row in rows]
     envs = list(dict.fromkeys(c.env for c in cells))
-    rows = list(dict.fromkeys(c.row for c in cells))
+    rows = [r for r in rows if any(c.row == r for c in cells)]
     written = []
     figures = [(name, figure_paper(cells, envs, rows, name=name)) for name in FIGURE1_WIDTHS]
     # A file name any disk takes, also for a task given as module:Class.
@@ -351,20 +363,21 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, formats: Sequence[
     if len(envs) > 1:
         figures.append(("curves_all", figure_grid(cells, envs, rows)))
     figures.append(("compute_time", figure_compute(cells, envs, rows)))
-    from mbrl_mujoco.aggregate import aggregate_group
-    from mbrl_mujoco.viz.tables import REFERENCE_MODELS
-
-    agg = aggregate_group(cells, reference=REFERENCE_MODELS)
+    # the paper's models only: the variants have an aggregate of their own, against their faithful rows
+    faithful = [c for c in cells if not c.variant] or cells
+    agg = aggregate_group(faithful, reference=REFERENCE_MODELS)
     if agg is not None and agg.rows:  # a group of two tasks or more
         figures.append(("aggregate", figure_aggregate(agg, rows)))
-    from mbrl_mujoco.viz.trust_figures import trust_figures
-
     figures += trust_figures(cells, rows)
+    paper_sized = set(FIGURE1_WIDTHS)
+    ablations = ablation_figures(every, variants)
+    paper_sized |= {name for name, _ in ablations}
+    figures += ablations
     for name, fig in figures:
         for fmt in formats:
             path = out / f"{prefix}{name}.{fmt}"
             # savefig reads dpi, bbox and font embedding from the rc in force when it runs
-            with plt.rc_context({**(PAPER_STYLE if name in FIGURE1_WIDTHS else STYLE), **VECTOR_RC}):
+            with plt.rc_context({**(PAPER_STYLE if name in paper_sized else STYLE), **VECTOR_RC}):
                 fig.savefig(path, metadata=SAVE_METADATA[fmt])
             written.append(path)
         plt.close(fig)

@@ -41,7 +41,7 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.tasks import TASK_NAMES
     from mbrl_mujoco.viz.plots import figure1_caption, write_figures
-    from mbrl_mujoco.viz.tables import group_cells, select_rows
+    from mbrl_mujoco.viz.tables import ROW_SELECTIONS, group_cells, select_rows
 
     profile = None if args.profile == "all" else args.profile
     backend = None if args.backend == "all" else args.backend
@@ -55,7 +55,8 @@ def main(args: argparse.Namespace) -> int:
                 raise StoreError(no_finished_runs(store, profile, backend)
                                  + (f" (looked for task {args.env})" if args.env else ""))
         rows = select_rows(args.rows, list(dict.fromkeys(c.row for c in cells)))
-        cells = [c for c in cells if c.row in rows]
+        # the ablation figures: every variant for a named selection, else the variants listed
+        variants = None if args.rows.strip() in ROW_SELECTIONS else [r for r in rows if r[1]]
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} is a file; give a folder for the figures")
@@ -67,9 +68,12 @@ def main(args: argparse.Namespace) -> int:
         return 2
     groups = group_cells(cells)
     written = []
-    for (group_profile, group_backend), group in groups.items():
+    for (group_profile, group_backend), every in groups.items():
+        group = [c for c in every if c.row in rows]
+        if not group:  # none of the rows asked for ran in this group
+            continue
         prefix = f"{group_profile}_{group_backend}_" if len(groups) > 1 else ""
-        written += write_figures(group, out, formats=formats, prefix=prefix)
+        written += write_figures(every, out, rows=rows, variants=variants, formats=formats, prefix=prefix)
         envs = list(dict.fromkeys(c.env for c in group))
         shows_oracle = any(c.model == "oracle" for c in group)
         oracle = "; the oracle (dashed) plans with the simulator itself" if shows_oracle else ""
