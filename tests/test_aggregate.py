@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import json
 
@@ -187,6 +188,56 @@ def test_improvements_of_a_group_are_complementary(store_path):
     # reacher: det_nn's -43, -43, -49 vs -63.75, -64.25, -63.5: always above
     assert agg.improvements[(a, b)].probability == pytest.approx(0.5)
     assert agg.improvements[(a, b)].tasks == ("pendulum", "reacher")
+
+
+# -- a variant against its faithful row ---------------------------------------------------------------------------
+
+
+def test_the_interval_of_a_difference_resamples_each_row_on_its_own():
+    x, y = [np.array([1.0, 2.0, 4.0])], [np.array([0.0, 0.5, 3.0, 3.5])]
+    low, high = aggregate.difference_interval(x, y, aggregate.mean, seed=2)
+    rng = np.random.default_rng(2)  # the reference: X's resamples first, then Y's, from one stream
+    a = x[0][rng.integers(0, 3, size=(aggregate.AGGREGATE_RESAMPLES, 3))].mean(axis=1)
+    b = y[0][rng.integers(0, 4, size=(aggregate.AGGREGATE_RESAMPLES, 4))].mean(axis=1)
+    assert (low, high) == pytest.approx(aggregate.percentile_interval(a - b))
+    assert low < 7 / 3 - 7 / 4 < high
+    same = [np.full(3, 0.5)]
+    assert aggregate.difference_interval(same, same, aggregate.iqm) == (0.0, 0.0)
+
+
+def variant_of(cells, model, envs, label, shift):
+    """Copies of `model`'s faithful cells on `envs` as the variant `label`, every return raised by `shift`."""
+    return [dataclasses.replace(c, variant=label, returns=c.returns + shift) for c in cells
+            if c.model == model and c.env in envs and not c.variant]
+
+
+def pairs_above(x, y):
+    """P(a seed of x beats one of y) by counting the pairs, ties ½."""
+    return sum((a > b) + 0.5 * (a == b) for a in x for b in y) / (len(x) * len(y))
+
+
+def test_a_variant_against_its_faithful_row_by_hand(store_path):
+    cells = cells_of(store_path)
+    variant = variant_of(cells, "det_nn", ("pendulum", "hopper"), "init=x", 4.0)
+    oracle = variant_of(cells, "oracle", ("pendulum",), "init=x", -1.0)
+    lone = [dataclasses.replace(c, model="gp", variant="init=x") for c in variant]  # no faithful gp row
+    rows = [("det_nn", "init=x"), ("oracle", "init=x"), ("gp", "init=x"), ("det_nn", "")]
+    learnt, reference = aggregate.compare_variants(cells + variant + oracle + lone, rows)
+    assert (learnt.row, learnt.faithful, reference.row) == (rows[0], ("det_nn", ""), rows[1])  # gp and '' left out
+    assert list(learnt.return_change) == ["pendulum", "hopper"] and learnt.seeds == (3, 3)
+    for change in learnt.return_change.values():
+        assert change.value == pytest.approx(4.0) and change.low <= 4.0 <= change.high
+    # scored on the pendulum alone: hopper has no oracle run; every seed's score is 4 / 90 higher
+    assert learnt.tasks == ("pendulum",)
+    faithful = hand_scores("pendulum", "det_nn")
+    assert learnt.faithful_iqm.value == pytest.approx(hand_iqm(faithful))
+    assert learnt.score_change.value == pytest.approx(4 / 90)
+    assert learnt.score_change.low <= 4 / 90 <= learnt.score_change.high
+    assert learnt.improvement.value == pytest.approx(pairs_above([s + 4 / 90 for s in faithful], faithful))
+    assert learnt.improvement.value == pytest.approx(7 / 9)
+    # the oracle is a reference: its return changes, it has no score
+    assert reference.return_change["pendulum"].value == pytest.approx(-1.0)
+    assert reference.tasks == () and reference.score_change is None and reference.improvement is None
 
 
 # -- the table section and the figure ----------------------------------------------------------------------------

@@ -1,5 +1,6 @@
-"""Figures a paper can use: Figure 1 at a two-column and a one-column width, drawn within its own size in fonts of
-6 pt and more, the rows every figure draws (`plot --rows`), and vector PDF and SVG with their text embedded."""
+"""Figures a paper can use: Figure 1 at a two-column and a one-column width and the ablations' figures, drawn within
+their own size in fonts of 6 pt and more, the rows every figure draws (`plot --rows`), and vector PDF and SVG with
+their text embedded."""
 
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ from mbrl_mujoco.commands import plot as plot_command
 from mbrl_mujoco.events import EpisodeEvent
 from mbrl_mujoco.results import ResultsStore
 from mbrl_mujoco.statistics import summarize
-from mbrl_mujoco.viz import plots
+from mbrl_mujoco.aggregate import compare_variants
+from mbrl_mujoco.profiles import variant_family
+from mbrl_mujoco.viz import ablations, plots
 from mbrl_mujoco.viz.tables import row_label, select_rows
 
 ENVS = ("pendulum", "reacher", "hopper", "inverted_double_pendulum")
@@ -225,8 +228,8 @@ def test_plot_draws_the_faithful_rows_by_default_and_every_figure_the_same(store
     curves, aggregate = legend_labels_of_curves(
         monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "b"), "--rows", "all"])
     assert curves == [row_label(r) for r in all_rows(cells_of_reacher(store))]
-    assert aggregate == [row_label(r) for r in all_rows(cells_of_reacher(store)) if r[0] != "oracle"]
-    assert row_label(VARIANT) in aggregate
+    assert aggregate == ["Deterministic NN", "Gaussian Process"]  # the variants' aggregate is a figure of its own
+    assert (tmp_path / "b" / "aggregate_ablations.png").is_file()
     curves, _ = legend_labels_of_curves(
         monkeypatch, ["plot", "--results", str(store), "--out", str(tmp_path / "c"), "--rows",
                       "det_nn:planner.horizon=5,Oracle (simulator)"])
@@ -249,7 +252,8 @@ def test_plot_refuses_an_unknown_row_listing_the_valid_ones(store, tmp_path, cap
 def test_pdf_and_svg_are_vector_files_with_their_text_embedded(store, tmp_path):
     assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path), "--env", "reacher",
                      "--format", "pdf,svg"]) == 0
-    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".pdf"] * 4 + [".svg"] * 4
+    # Figure 1 at two widths, the task's curves, compute time, and the variant's: its family, differences, aggregate
+    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".pdf"] * 7 + [".svg"] * 7
     pdf = (tmp_path / "figure1.pdf").read_bytes()
     assert pdf.startswith(b"%PDF")
     assert b"/FontFile2" in pdf and b"/Type3" not in pdf  # TrueType embedded (fonttype 42), no Type 3 bitmaps
@@ -265,3 +269,120 @@ def test_pdf_and_svg_are_vector_files_with_their_text_embedded(store, tmp_path):
 
 def test_the_command_offers_the_formats_the_figures_write():
     assert plot_command.FORMATS == plots.FIGURE_FORMATS
+
+
+# -- the ablations: a figure per family, each variant beside its faithful row ------------------------------------
+
+
+def test_a_variant_belongs_to_the_family_of_what_its_settings_configure():
+    assert variant_family("") == ""
+    assert variant_family("ours") == "ours"  # a named bundle is a family of its own
+    assert variant_family("planner.horizon=5") == "planner"
+    assert variant_family("train.val_split=random") == "training"
+    assert variant_family("init=glorot_uniform · loss_reduction=sum") == "model"
+    assert variant_family("angle=atan2 · variant=gymnasium") == "task"
+    assert variant_family("episodes=3") == "run"
+    assert variant_family("ours · init=glorot_uniform") == "ours + model"
+
+
+def test_a_family_is_a_panel_per_model_and_task_with_the_faithful_curve_beside_the_variant(cells):
+    figures = dict(ablations.ablation_figures(cells))
+    assert list(figures) == ["ablation_planner", "ablation_planner_differences", "aggregate_ablations"]
+    fig = figures["ablation_planner"]
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in panels] == ["Deterministic NN\nPendulum", "Oracle (simulator)\nPendulum",
+                                                 "Deterministic NN\nReacher", "Oracle (simulator)\nReacher"]
+    for ax, (env, model) in zip(panels, itertools.product(ENVS[:2], ("det_nn", "oracle"))):
+        by_row = {c.row: c for c in cells if c.env == env}
+        faithful, variant = ax.get_lines()
+        np.testing.assert_allclose(faithful.get_ydata(), by_row[(model, "")].curve_mean)
+        np.testing.assert_allclose(variant.get_ydata(), by_row[(model, VARIANT[1])].curve_mean)
+        assert faithful.get_color() == plots.model_style((model, ""))["color"]
+        assert len(ax.collections) == 2 and ax.get_legend() is None  # a band each; the figure's legend
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["faithful (in its model's colour)",
+                                                                  "planner.horizon=5"]
+
+
+def marks(ax) -> list[tuple[float, float, float]]:
+    """(value, low, high) of each interval mark on a forest plot's axes."""
+    out = []
+    for container in ax.containers:
+        (x,), = [line.get_xdata() for line in container.lines[:1]]
+        (low, high), = [segment[:, 0] for segment in container.lines[2][0].get_segments()]
+        out.append((x, low, high))
+    return out
+
+
+def test_the_differences_are_the_change_from_the_faithful_row_with_its_interval(cells):
+    figures = dict(ablations.ablation_figures(cells))
+    learnt, oracle = compare_variants(cells, [VARIANT, ("oracle", VARIANT[1])])
+    axes = figures["ablation_planner_differences"].axes
+    assert [ax.get_title() for ax in axes] == ["change in mean return,\nPendulum", "change in mean return,\nReacher",
+                                               "change in IQM of the\noracle-normalised score"]
+    for ax, env in zip(axes, ENVS[:2]):
+        expected = [learnt.return_change[env], oracle.return_change[env]]
+        np.testing.assert_allclose(marks(ax), [(e.value, e.low, e.high) for e in expected])
+    score = learnt.score_change
+    np.testing.assert_allclose(marks(axes[2]), [(score.value, score.low, score.high)])  # the oracle has no score
+    assert [t.get_text() for t in axes[0].get_yticklabels()] == ["Deterministic NN · planner.horizon=5",
+                                                                  "Oracle (simulator) · planner.horizon=5"]
+    left, right = figures["aggregate_ablations"].axes
+    assert [t.get_text() for t in left.get_yticklabels()] == ["Deterministic NN · planner.horizon=5\n"
+                                                              "(Pendulum, Reacher)"]
+    improvement = learnt.improvement
+    np.testing.assert_allclose(marks(right), [(improvement.value, improvement.low, improvement.high)])
+
+
+def with_a_second_variant(cells):
+    """The store's cells and, on the pendulum only, a second planner variant of det_nn: its panels then differ, so
+    each has its own legend."""
+    extra = [dataclasses.replace(c, variant="planner.horizon=7 · planner.population=100", returns=c.returns + 50)
+             for c in cells if c.row == VARIANT and c.env == "pendulum"]
+    return cells + extra
+
+
+def drawn_outside(fig) -> list[str]:
+    """Each text and legend the figure draws beyond its own size (half a pixel allowed for rounding), and each text
+    under 6 pt."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox.padded(0.5)
+    found = []
+    for text in (t for t in fig.findobj(Text) if t.get_visible() and t.get_text() and id(t) not in undrawn(fig)):
+        extent = text.get_window_extent(renderer)
+        if not (box.x0 <= extent.x0 and extent.x1 <= box.x1 and box.y0 <= extent.y0 and extent.y1 <= box.y1):
+            found.append(f"{text.get_text()!r} at {extent}")
+        if text.get_fontsize() < 6:
+            found.append(f"{text.get_text()!r} in {text.get_fontsize()} pt")
+    legends = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    for legend in legends:
+        extent = legend.get_window_extent(renderer)
+        if not (box.x0 <= extent.x0 and extent.x1 <= box.x1 and box.y0 <= extent.y0 and extent.y1 <= box.y1):
+            found.append(f"a legend at {extent}")
+        if any(overlaps(extent, ax.get_window_extent(renderer)) for ax in fig.axes
+               if ax.get_visible() and ax.get_legend() is not legend):
+            found.append(f"a legend at {extent} over another panel")
+    return found
+
+
+@pytest.mark.parametrize("store_cells", ["the store's", "with a second variant"])
+def test_the_ablation_figures_draw_within_their_size(cells, store_cells):
+    if store_cells == "with a second variant":
+        cells = with_a_second_variant(cells)
+    figures = ablations.ablation_figures(cells)
+    assert figures
+    for name, fig in figures:
+        assert fig.get_size_inches()[0] == ablations.WIDTH
+        outside = drawn_outside(fig)
+        assert not outside, (name, outside)
+    if store_cells == "with a second variant":  # the panels show different variants: a legend each
+        family = dict(figures)["ablation_planner"]
+        assert not family.legends and all(ax.get_legend() for ax in family.axes if ax.get_visible())
+
+
+def test_plot_draws_the_ablations_of_every_variant_or_of_the_variants_listed(store, tmp_path):
+    assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path / "a")]) == 0  # --rows faithful
+    names = {p.stem for p in (tmp_path / "a").iterdir()}
+    assert {"ablation_planner", "ablation_planner_differences", "aggregate_ablations"} <= names
+    assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path / "b"), "--rows", "det_nn,gp"]) == 0
+    assert not any(p.stem.startswith(("ablation", "aggregate_ablations")) for p in (tmp_path / "b").iterdir())

@@ -133,6 +133,20 @@ def figure_family(cells: Sequence[CellSummary], family: str, variants: Sequence[
                         for k, r in enumerate(panels[0][2])]
             fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
         fig.suptitle(title, fontsize=7.5)
+    return _fit_height(fig)
+
+
+def _fit_height(fig, *, rounds: int = 3):
+    """`fig`, grown in height until everything it draws lies within it: the heights above are estimates, and a
+    legend under a panel moves with the panel's height, which constrained layout sets."""
+    for _ in range(rounds):
+        fig.canvas.draw()
+        box = fig.get_tightbbox()  # inches
+        width, height = fig.get_size_inches()
+        excess = max(0.0, -box.y0) + max(0.0, box.y1 - height)
+        if excess < 0.01:
+            break
+        fig.set_size_inches(width, height + excess + 0.02)
     return fig
 
 
@@ -197,7 +211,7 @@ def figure_differences(comparisons: Sequence[VariantComparison], family: str):
         axes[0].set_ylim(-0.6, len(comparisons) - 0.4)
         fig.suptitle(_wrap(f"Ablations of {family_title(family)}: the change from the faithful row, with 95 % "
                            "bootstrap intervals over seeds", TITLE_CHARS), fontsize=7.5)
-    return fig
+    return _fit_height(fig)
 
 
 def figure_ablation_aggregate(comparisons: Sequence[VariantComparison]):
@@ -237,7 +251,7 @@ def figure_ablation_aggregate(comparisons: Sequence[VariantComparison]):
         fig.suptitle(_wrap("The ablations' aggregate: each variant against its faithful row on the tasks it ran "
                            "(stratified bootstrap over seeds, 95 % intervals; the oracle left out)", TITLE_CHARS),
                      fontsize=7.5)
-    return fig
+    return _fit_height(fig)
 
 
 def ablation_figures(cells: Sequence[CellSummary], variants: Sequence[Row] | None = None) -> list[tuple[str, object]]:

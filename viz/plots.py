@@ -342,8 +342,8 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, rows: Sequence[Row
                   prefix: str = "") -> list[Path]:
     """The figures of one (profile, backend) group. Of `rows` (default: every row of `cells`): Figure 1 at two
     widths (`figure_paper`, FIGURE1_WIDTHS), per-task learning curves, the all-task grid, the compute marks, (two
-    tasks or more) the aggregate over tasks of their faithful rows (`figure_aggregate`; of them all where none is
-    faithful), and where the cells recorded them the diagnostics against return and the calibration
+    tasks or more) the aggregate over tasks of their faithful rows (`figure_aggregate`; of them all where no learnt
+    model's is among them), and where the cells recorded them the diagnostics against return and the calibration
     (`trust_figures`). Of `variants` (default: every variant of `cells`), each beside its model's faithful row: a
     figure per family of ablations and its differences, and the ablations' aggregate (`ablations`)."""
     from mbrl_mujoco.aggregate import aggregate_group
@@ -364,7 +364,9 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, rows: Sequence[Row
         figures.append(("curves_all", figure_grid(cells, envs, rows)))
     figures.append(("compute_time", figure_compute(cells, envs, rows)))
     # the paper's models only: the variants have an aggregate of their own, against their faithful rows
-    faithful = [c for c in cells if not c.variant] or cells
+    faithful = [c for c in cells if not c.variant]
+    if all(c.model in REFERENCE_MODELS for c in faithful):  # no learnt model's own row among the rows: them all
+        faithful = cells
     agg = aggregate_group(faithful, reference=REFERENCE_MODELS)
     if agg is not None and agg.rows:  # a group of two tasks or more
         figures.append(("aggregate", figure_aggregate(agg, rows)))
