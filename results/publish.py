@@ -27,12 +27,14 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
     ("planners", "quick", "table_quick.md", []),
     ("planners", "paper", "table_paper.md", []),
 ]
-PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): Figure 1, curves, compute time, aggregate
+PLOTTED = [("quick", "quick"), ("paper", "paper")]
+"""(folder, profile): Figure 1, curves, compute time, aggregate, and where the store holds variants the ablations."""
 
 
 def plot_args(folder: str, profile: str, out: Path) -> list[str]:
-    """`mbrl-mujoco plot` of results/FOLDER into `out`: the profile's own rows (the default --rows faithful), every
-    figure as PNG for the README and as PDF (vector, fonts embedded) for a paper."""
+    """`mbrl-mujoco plot` of results/FOLDER into `out`: the profile's own rows (the default --rows faithful) and
+    every variant beside its faithful row in the ablations' figures, each figure as PNG for the README and as PDF
+    (vector, fonts embedded) for a paper."""
     return ["plot", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), "--out", str(out),
             "--format", "png,pdf"]
 

@@ -1,5 +1,5 @@
 """Figures a paper can use: Figure 1 at a two-column and a one-column width and the ablations' figures, drawn within
-their own size in fonts of 6 pt and more, the rows every figure draws (`plot --rows`), and vector PDF and SVG with
+their own size in fonts of 6 pt and more, the rows the figures draw (`plot --rows`), and vector PDF and SVG with
 their text embedded."""
 
 from __future__ import annotations

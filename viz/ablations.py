@@ -168,6 +168,16 @@ def _forest(ax, estimates: Sequence, rows: Sequence[Row], y: np.ndarray, **marks
                     linestyle="none", elinewidth=1.2, capsize=2, **{"marker": "o", "markersize": 3.5, **marks})
 
 
+def _frame(ax, at: float) -> None:
+    """The x range of the marks and `at` (the line of no change), with a margin, so that the line never lies on
+    the axes' edge."""
+    ends = [x for container in ax.containers for segment in container.lines[2][0].get_segments()
+            for x in segment[:, 0]] + [at]
+    low, high = min(ends), max(ends)
+    pad = 0.08 * (high - low or 1.0)
+    ax.set_xlim(low - pad, high + pad)
+
+
 def _row_labels(comparisons: Sequence[VariantComparison], *, tasks: bool = False) -> list[str]:
     """Each variant's label, with its tasks where asked and its seeds where fewer than its faithful row's."""
     def label(c: VariantComparison) -> str:
@@ -204,6 +214,7 @@ def figure_differences(comparisons: Sequence[VariantComparison], family: str):
             axes[-1].set_title("change in IQM of the\noracle-normalised score")
         for ax in axes:
             ax.axvline(0.0, color="#333333", linewidth=0.6)
+            _frame(ax, 0.0)
             ax.set_xlabel("variant − faithful")
             ax.grid(axis="y", visible=False)
             ax.xaxis.set_major_locator(plt.MaxNLocator(nbins=4))

@@ -1,4 +1,5 @@
-"""`mbrl-mujoco plot`: learning curves (the paper's Figure 1) and compute-time bars from a results store."""
+"""`mbrl-mujoco plot`: learning curves (the paper's Figure 1), compute time, the aggregate and the ablations' figures
+from a results store."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from pathlib import Path
 from mbrl_mujoco.commands import DEFAULT_RESULTS
 
 HELP = ("plot the paper's Figure 1 (a panel per task, at a two-column and a one-column width), learning curves per "
-        "task, compute time and the aggregate over tasks from a results store")
+        "task, compute time, the aggregate over tasks and the ablations beside their faithful rows from a results "
+        "store")
 
 FORMATS = ("png", "pdf", "svg")
 """`--format`: PDF and SVG are vector figures with their text embedded (`mbrl_mujoco.viz.plots.VECTOR_RC`); kept here
@@ -27,11 +29,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: png). pdf and svg are vector figures with their fonts embedded, for a paper "
                              "(this option replaced --formats)")
     parser.add_argument("--rows", default="faithful", metavar="ROWS",
-                        help="the rows every figure draws: 'faithful' (default), the profile's own configuration of "
-                             "each model (variant ''), so the paper's models and the oracle; 'all', every variant "
-                             "and ablation too; or comma-separated rows as MODEL for a model's faithful row and "
-                             "MODEL:VARIANT for a variant (e.g. det_nn,gp,det_nn:ours), or a row's label as "
-                             "`table` prints it")
+                        help="the rows of Figure 1, the curves, compute time and the aggregate: 'faithful' (default), "
+                             "the profile's own configuration of each model (variant ''), so the paper's models and "
+                             "the oracle; 'all', every variant and ablation too; or comma-separated rows as MODEL for "
+                             "a model's faithful row and MODEL:VARIANT for a variant (e.g. det_nn,gp,det_nn:ours), or "
+                             "a row's label as `table` prints it. The aggregate's matrix holds the models' own rows "
+                             "among them; the ablation figures draw every variant beside its faithful row, or for a "
+                             "list the variants it names")
 
 
 def main(args: argparse.Namespace) -> int:
