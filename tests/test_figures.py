@@ -16,13 +16,13 @@ import pytest
 from matplotlib.text import Text
 from PIL import Image
 
+from mbrl_mujoco.aggregate import compare_variants
 from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.commands import plot as plot_command
 from mbrl_mujoco.events import EpisodeEvent
+from mbrl_mujoco.profiles import variant_family
 from mbrl_mujoco.results import ResultsStore
 from mbrl_mujoco.statistics import summarize
-from mbrl_mujoco.aggregate import compare_variants
-from mbrl_mujoco.profiles import variant_family
 from mbrl_mujoco.viz import ablations, plots
 from mbrl_mujoco.viz.tables import row_label, select_rows
 
@@ -380,9 +380,20 @@ def test_the_ablation_figures_draw_within_their_size(cells, store_cells):
         assert not family.legends and all(ax.get_legend() for ax in family.axes if ax.get_visible())
 
 
-def test_plot_draws_the_ablations_of_every_variant_or_of_the_variants_listed(store, tmp_path):
+def test_plot_draws_the_ablations_of_every_variant_or_of_the_variants_listed(store, tmp_path, monkeypatch):
     assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path / "a")]) == 0  # --rows faithful
     names = {p.stem for p in (tmp_path / "a").iterdir()}
     assert {"ablation_planner", "ablation_planner_differences", "aggregate_ablations"} <= names
+    drawn = {}
+    figure_family = ablations.figure_family
+
+    def family(cells, name, variants):
+        drawn[name] = list(variants)
+        return figure_family(cells, name, variants)
+
+    monkeypatch.setattr(ablations, "figure_family", family)
+    assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path / "c"), "--rows",
+                     "gp,det_nn:planner.horizon=5"]) == 0
+    assert drawn == {"planner": [VARIANT]}  # the variant listed, not the oracle's
     assert cli_main(["plot", "--results", str(store), "--out", str(tmp_path / "b"), "--rows", "det_nn,gp"]) == 0
     assert not any(p.stem.startswith(("ablation", "aggregate_ablations")) for p in (tmp_path / "b").iterdir())

@@ -131,7 +131,7 @@ def figure_family(cells: Sequence[CellSummary], family: str, variants: Sequence[
             handles[0].set_label("faithful" if one_model else "faithful (in its model's colour)")
             handles += [Line2D([], [], color=VARIANT_COLOURS[k % len(VARIANT_COLOURS)], label=labels[r])
                         for k, r in enumerate(panels[0][2])]
-            fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
+            fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), COLUMNS), frameon=False)
         fig.suptitle(title, fontsize=7.5)
     return _fit_height(fig)
 

@@ -371,10 +371,9 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, rows: Sequence[Row
     if agg is not None and agg.rows:  # a group of two tasks or more
         figures.append(("aggregate", figure_aggregate(agg, rows)))
     figures += trust_figures(cells, rows)
-    paper_sized = set(FIGURE1_WIDTHS)
     ablations = ablation_figures(every, variants)
-    paper_sized |= {name for name, _ in ablations}
     figures += ablations
+    paper_sized = {*FIGURE1_WIDTHS, *(name for name, _ in ablations)}  # written at their width, as drawn
     for name, fig in figures:
         for fmt in formats:
             path = out / f"{prefix}{name}.{fmt}"
