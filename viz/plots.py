@@ -357,29 +357,32 @@ def write_figures(cells: Sequence[CellSummary], out: Path, *, rows: Sequence[Row
     envs = list(dict.fromkeys(c.env for c in cells))
     rows = [r for r in rows if any(c.row == r for c in cells)]
     written = []
-    figures = [(name, figure_paper(cells, envs, rows, name=name)) for name in FIGURE1_WIDTHS]
+
+    def save(figures, style=STYLE) -> None:
+        """Each (name, figure) in each format, then closed: a group's twenty figures are never open at once."""
+        for name, fig in figures:
+            for fmt in formats:
+                path = out / f"{prefix}{name}.{fmt}"
+                # savefig reads dpi, bbox and font embedding from the rc in force when it runs
+                with plt.rc_context({**style, **VECTOR_RC}):
+                    fig.savefig(path, metadata=SAVE_METADATA[fmt])
+                written.append(path)
+            plt.close(fig)
+
+    # Figure 1 and the ablations are written at the width they are drawn for
+    save([(name, figure_paper(cells, envs, rows, name=name)) for name in FIGURE1_WIDTHS], PAPER_STYLE)
     # A file name any disk takes, also for a task given as module:Class.
-    figures += [(f"curves_{re.sub(r'[^A-Za-z0-9_.-]', '_', env)}", figure_curves(cells, env, rows)) for env in envs]
+    save([(f"curves_{re.sub(r'[^A-Za-z0-9_.-]', '_', env)}", figure_curves(cells, env, rows)) for env in envs])
     if len(envs) > 1:
-        figures.append(("curves_all", figure_grid(cells, envs, rows)))
-    figures.append(("compute_time", figure_compute(cells, envs, rows)))
+        save([("curves_all", figure_grid(cells, envs, rows))])
+    save([("compute_time", figure_compute(cells, envs, rows))])
     # the paper's models only: the variants have an aggregate of their own, against their faithful rows
     faithful = [c for c in cells if not c.variant]
     if all(c.model in REFERENCE_MODELS for c in faithful):  # no learnt model's own row among the rows: them all
         faithful = cells
     agg = aggregate_group(faithful, reference=REFERENCE_MODELS)
     if agg is not None and agg.rows:  # a group of two tasks or more
-        figures.append(("aggregate", figure_aggregate(agg, rows)))
-    figures += trust_figures(cells, rows)
-    ablations = ablation_figures(every, variants)
-    figures += ablations
-    paper_sized = {*FIGURE1_WIDTHS, *(name for name, _ in ablations)}  # written at their width, as drawn
-    for name, fig in figures:
-        for fmt in formats:
-            path = out / f"{prefix}{name}.{fmt}"
-            # savefig reads dpi, bbox and font embedding from the rc in force when it runs
-            with plt.rc_context({**(PAPER_STYLE if name in paper_sized else STYLE), **VECTOR_RC}):
-                fig.savefig(path, metadata=SAVE_METADATA[fmt])
-            written.append(path)
-        plt.close(fig)
+        save([("aggregate", figure_aggregate(agg, rows))])
+    save(trust_figures(cells, rows))
+    save(ablation_figures(every, variants), PAPER_STYLE)
     return written
