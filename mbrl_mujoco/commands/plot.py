@@ -1,4 +1,5 @@
-"""`mbrl-mujoco plot`: learning curves (the paper's Figure 1) and compute-time bars from a results store."""
+"""`mbrl-mujoco plot`: learning curves (the paper's Figure 1), compute time, the aggregate and the ablations' figures
+from a results store."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from pathlib import Path
 from mbrl_mujoco.commands import DEFAULT_RESULTS
 
 HELP = ("plot the paper's Figure 1 (a panel per task, at a two-column and a one-column width), learning curves per "
-        "task, compute time and the aggregate over tasks from a results store")
+        "task, compute time, the aggregate over tasks and the ablations beside their faithful rows from a results "
+        "store")
 
 FORMATS = ("png", "pdf", "svg")
 """`--format`: PDF and SVG are vector figures with their text embedded (`mbrl_mujoco.viz.plots.VECTOR_RC`); kept here
@@ -27,11 +29,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: png). pdf and svg are vector figures with their fonts embedded, for a paper "
                              "(this option replaced --formats)")
     parser.add_argument("--rows", default="faithful", metavar="ROWS",
-                        help="the rows every figure draws: 'faithful' (default), the profile's own configuration of "
-                             "each model (variant ''), so the paper's models and the oracle; 'all', every variant "
-                             "and ablation too; or comma-separated rows as MODEL for a model's faithful row and "
-                             "MODEL:VARIANT for a variant (e.g. det_nn,gp,det_nn:ours), or a row's label as "
-                             "`table` prints it")
+                        help="the rows of Figure 1, the curves, compute time and the aggregate: 'faithful' (default), "
+                             "the profile's own configuration of each model (variant ''), so the paper's models and "
+                             "the oracle; 'all', every variant and ablation too; or comma-separated rows as MODEL for "
+                             "a model's faithful row and MODEL:VARIANT for a variant (e.g. det_nn,gp,det_nn:ours), or "
+                             "a row's label as `table` prints it. The aggregate's matrix holds the models' own rows "
+                             "among them; the ablation figures draw every variant beside its faithful row, or for a "
+                             "list the variants it names")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -41,7 +45,7 @@ def main(args: argparse.Namespace) -> int:
     from mbrl_mujoco.statistics import summarize
     from mbrl_mujoco.tasks import TASK_NAMES
     from mbrl_mujoco.viz.plots import figure1_caption, write_figures
-    from mbrl_mujoco.viz.tables import group_cells, select_rows
+    from mbrl_mujoco.viz.tables import ROW_SELECTIONS, group_cells, select_rows
 
     profile = None if args.profile == "all" else args.profile
     backend = None if args.backend == "all" else args.backend
@@ -55,7 +59,8 @@ def main(args: argparse.Namespace) -> int:
                 raise StoreError(no_finished_runs(store, profile, backend)
                                  + (f" (looked for task {args.env})" if args.env else ""))
         rows = select_rows(args.rows, list(dict.fromkeys(c.row for c in cells)))
-        cells = [c for c in cells if c.row in rows]
+        # the ablation figures: every variant for a named selection, else the variants listed
+        variants = None if args.rows.strip() in ROW_SELECTIONS else [r for r in rows if r[1]]
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} is a file; give a folder for the figures")
@@ -67,9 +72,12 @@ def main(args: argparse.Namespace) -> int:
         return 2
     groups = group_cells(cells)
     written = []
-    for (group_profile, group_backend), group in groups.items():
+    for (group_profile, group_backend), every in groups.items():
+        group = [c for c in every if c.row in rows]
+        if not group:  # none of the rows asked for ran in this group
+            continue
         prefix = f"{group_profile}_{group_backend}_" if len(groups) > 1 else ""
-        written += write_figures(group, out, formats=formats, prefix=prefix)
+        written += write_figures(every, out, rows=rows, variants=variants, formats=formats, prefix=prefix)
         envs = list(dict.fromkeys(c.env for c in group))
         shows_oracle = any(c.model == "oracle" for c in group)
         oracle = "; the oracle (dashed) plans with the simulator itself" if shows_oracle else ""
