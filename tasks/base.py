@@ -64,8 +64,9 @@ class BulletWorld:
     """(rolling and spinning friction of the floor, the reset from which it holds, counted from 1)."""
     frames_at_origin: bool = False
     """Each link's frame at the world origin where loaded, as PyBullet's loader places them for a file in MJCF's
-    global coordinates (pybullet-gym's hopper); False: at its hinge. Bullet's contact breaking threshold grows
-    with a link's shape's distance from its frame, so this decides where contacts are found."""
+    global coordinates (pybullet-gym's hopper); False: at its hinge. It changes when contacts are found (Bullet
+    most likely scales a link's contact threshold by its shape's reach from its frame): measured on the hopper,
+    a launched reset's first step agrees with pybullet-gym's to 1e-7 with the frames at the origin, 3e-5 without."""
 
 
 PYBULLET_GYM_STADIUM = BulletWorld(

@@ -108,3 +108,30 @@ def test_launched_and_unlaunched_resets_follow_pybullet_gym_for_fifty_steps(name
     launched = depth_at_reset(name, rec["qpos"][:, 0]) > 0.02
     assert (followed & launched).sum() >= 3
     assert (followed & ~launched).sum() >= 2
+
+
+def test_the_cheetahs_floor_rolls_from_the_second_reset_and_a_bad_episode_is_refused():
+    """pybullet-gym's cheetah gives its floor rolling and spinning friction 0.1 from its second reset on (half_cheetah.py
+    passes the floor's body index): the episode's index from 0 decides it, or without one the simulator's own count."""
+    task = get_task("half_cheetah", variant="paper")
+    with make_sim(task, 1, "pybullet") as sim:
+        world = sim._worlds[0]
+        floor = world._world_geoms[0][0]
+
+        def rolling():
+            info = sim.pb.getDynamicsInfo(floor, -1, physicsClientId=world.client)
+            return info[6], info[7]  # rolling, spinning
+
+        rng = [np.random.default_rng(0)]
+        sim.reset(rng, episode=0)
+        assert rolling() == (0.0, 0.0)
+        sim.reset(rng, episode=1)
+        assert rolling() == pytest.approx((0.1, 0.1))
+        sim.reset(rng, episode=0)
+        assert rolling() == (0.0, 0.0)
+        sim.reset(rng)  # the second reset the simulator counts after the one above
+        assert rolling() == pytest.approx((0.1, 0.1))
+        before = sim.get_state()
+        with pytest.raises(ValueError, match="episode must be an index from 0, got -1"):
+            sim.reset(rng, episode=-1)
+        np.testing.assert_array_equal(sim.get_state(), before)

@@ -449,3 +449,28 @@ def test_a_joint_driven_into_its_limit_stops_and_recovers_like_pybullets(world):
         ours.append(d.qpos[m.joint("thigh").qposadr[0]])
     assert theirs[1] > 0.01 and theirs[-1] < 1e-3  # Bullet: overshoot, then back to the limit
     np.testing.assert_allclose(ours, theirs, atol=4e-3)
+
+
+def test_an_unknown_contact_law_is_refused_with_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown contacts 'soft'; valid: erp, stiff"):
+        paper("hopper", contacts="soft")
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_erp_contacts_throw_a_foot_reset_inside_the_floor_out_and_stiff_ones_less(name):
+    """A foot 3 cm inside the floor, zero action: the `erp` law (the default) throws the root up faster than the
+    earlier `stiff` one, as Bullet's contact ERP 0.9 does (benchmarks/walkers_world.py has the distributions)."""
+    speeds = {}
+    for contacts in CONTACTS:
+        task = paper(name, contacts=contacts)
+        m, d = task.model, mujoco.MjData(task.model)
+        z = m.joint("rootz").qposadr[0]
+        while max((-d.contact[i].dist for i in range(d.ncon)), default=0.0) < 0.03:  # lower it 3 cm into the floor
+            d.qpos[z] -= 0.001
+            mujoco.mj_forward(m, d)
+        peak = 0.0
+        for _ in range(3):
+            mujoco.mj_step(m, d, task.frame_skip)
+            peak = max(peak, d.qvel[m.joint("rootz").dofadr[0]])
+        speeds[contacts] = peak
+    assert speeds["erp"] > 1.5 * speeds["stiff"] > 0, speeds
