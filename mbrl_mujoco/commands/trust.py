@@ -151,7 +151,9 @@ def render(tasks: dict[str, TaskResult], fmt: str) -> str:
         return json.dumps({"tasks": {env: {
             "timing_s": t.timing,
             "models": [{"model": m.model, "fit_s": m.fit_s, "score_s": m.score_s,
-                        "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS}} for m in t.scores],
+                        "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS},
+                        "per_seed": {d: {k: [_finite(float(x)) for x in m.scores[d][k]] for k in SCORES}
+                                     for d in DATA_SETS}} for m in t.scores],
             **({"closed_loop": t.closed_loop, "agreement": {d: agreement(t.scores, t.closed_loop, d, env) for d in DATA_SETS}}
                if t.closed_loop else {}),
         } for env, t in tasks.items()}, "across_tasks": across_tasks(tasks)}, indent=2)
