@@ -16,6 +16,7 @@ points resampled within each task), so that tasks of different return scales are
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -169,3 +170,53 @@ def diagnostics_against_return(cells: Sequence[CellSummary], *, reference: Seque
                 table[(model, ALL_TASKS)] = _combine(list(per_task.values()))
         out[diagnostic] = table
     return out
+
+
+def kendall_over_tasks(tasks: Sequence[tuple[np.ndarray, Sequence[np.ndarray]]], *, n_resamples: int = RESAMPLES,
+                       seed: int = SEED) -> tuple[float, float, float]:
+    """(mean, low, high): the mean over tasks of Kendall's τ-b between the models' ranking by a score and by their
+    closed-loop return, and its 95 % percentile interval from resampling the seeds within each task.
+
+    A task is `(scores (M × S), returns)`: M models' score on each of the trust test's S seeds (higher is better;
+    NaN where a seed has none) and, per model, its closed-loop return per seed (`(S_m,)`). On a task τ is taken
+    between the models' mean score over the seeds where it is defined and their mean return.
+
+    What is resampled, and why. The tasks are not: they are the benchmark's (the four finished ones), not a sample
+    from a population of tasks, and four of them would give a bootstrap only 35 distinct resamples, whose
+    percentile interval is coarse and too narrow (the bootstrap's variance of a mean of n is (n − 1) / n of the
+    usual estimate). The seeds are: the interval says how far the mean τ over these tasks would move were the trust
+    test and the closed loop run again with other seeds, not how it would carry over to a new task (the per-task τ
+    show that spread). Within a task the trust test's seeds are drawn once for all models, since seed k of every
+    model is fitted and scored on the same reference and held-out transitions (the scores are paired); the closed
+    loop's are drawn per model, each cell being a run of its own (and not every cell need have the same seeds);
+    the two draws are independent, being different experiments. Resamples where τ is undefined (a model left with
+    only undefined seeds, or no spread) are left out."""
+    if not tasks:
+        raise ValueError("no task to take Kendall's τ over")
+    rng = np.random.default_rng(seed)
+    point, drawn = [], []
+    for scores, returns in tasks:
+        scores = np.asarray(scores, dtype=float)
+        scores = np.where(np.isfinite(scores), scores, math.nan)  # as ModelScores.mean: finite seeds only
+        if scores.ndim != 2 or scores.shape[0] != len(returns) or scores.shape[0] < 2:
+            raise ValueError(f"a task's scores must be (models × seeds) for 2 models or more, with one array of "
+                             f"returns per model; got scores {scores.shape} and {len(returns)} return arrays")
+        if not np.isfinite(scores).any(axis=1).all() or min(map(len, returns)) == 0:
+            raise ValueError("every model of a task needs a score on one seed at least and a closed-loop return")
+        point.append(kendall(np.nanmean(scores, axis=1), [np.mean(r) for r in returns])[0])
+        index = rng.integers(0, scores.shape[1], size=(n_resamples, scores.shape[1]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a resample of only undefined seeds: left out below
+            score_means = np.nanmean(scores[:, index], axis=2).T  # R × M
+        return_means = np.stack([np.asarray(r, dtype=float)[rng.integers(0, len(r), size=(n_resamples, len(r)))]
+                                 .mean(axis=1) for r in returns], axis=1)
+        undefined = ~np.isfinite(score_means).all(axis=1)
+        tau = kendall(np.where(undefined[:, None], 0.0, score_means), return_means)
+        drawn.append(np.where(undefined, math.nan, tau))
+    mean = float(np.mean(point))
+    samples = np.mean(drawn, axis=0)
+    samples = samples[np.isfinite(samples)]
+    if math.isnan(mean) or not samples.size:
+        return mean, math.nan, math.nan
+    low, high = np.percentile(samples, [2.5, 97.5])
+    return mean, float(low), float(high)

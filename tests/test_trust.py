@@ -16,7 +16,7 @@ from mbrl_mujoco.cli import main as cli_main
 from mbrl_mujoco.events import EpisodeEvent
 from mbrl_mujoco.results import ResultsStore
 from mbrl_mujoco.statistics import summarize
-from mbrl_mujoco.trust import ALL_MODELS, ALL_TASKS, diagnostics_against_return, kendall, spearman
+from mbrl_mujoco.trust import ALL_MODELS, ALL_TASKS, diagnostics_against_return, kendall, kendall_over_tasks, spearman
 
 SEEDS = [0, 1, 2, 3]
 
@@ -145,3 +145,44 @@ def test_the_calibration_curve_is_the_mean_coverage_of_the_episodes_asked_for(tm
     fig = figure_calibration([cell], [cell.row])
     [ax] = fig.axes
     assert len(ax.lines) == 3  # the diagonal, the first and the last third
+
+
+def test_rankings_that_no_resample_of_the_seeds_can_change_give_a_degenerate_interval():
+    """Every seed of a model scores and returns the same: each resample has the rankings of the means."""
+    seeds = np.ones((4, 5))
+    scores = np.arange(4.0)[:, None] * seeds  # the models in the order of their returns
+    returns = [np.full(3, 10.0 * m) for m in range(4)]
+    assert kendall_over_tasks([(scores, returns)] * 4) == (1.0, 1.0, 1.0)
+    assert kendall_over_tasks([(-scores, returns)] * 4) == (-1.0, -1.0, -1.0)
+    mean, low, high = kendall_over_tasks([(scores, returns), (-scores, returns)])  # one task right, one reversed
+    assert (mean, low, high) == (0.0, 0.0, 0.0)
+
+
+def test_the_interval_holds_the_mean_and_widens_with_the_seeds_noise():
+    rng = np.random.default_rng(0)
+
+    def task(noise):
+        means = np.arange(5.0)
+        scores = means[:, None] + noise * rng.normal(size=(5, 5))
+        scores[0, 1] = np.nan  # an undefined seed, as the NLL of a diverged fit
+        return scores, [m + noise * rng.normal(size=int(rng.integers(3, 6))) for m in means]  # unequal seed counts
+
+    widths = []
+    for tasks in ([task(0.3) for _ in range(4)], [task(3.0) for _ in range(4)]):
+        mean, low, high = kendall_over_tasks(tasks)
+        taus = [kendall(np.nanmean(s, axis=1), [r.mean() for r in returns])[0] for s, returns in tasks]
+        assert mean == pytest.approx(np.mean(taus)) and -1 <= low <= mean <= high <= 1
+        assert kendall_over_tasks(tasks) == (mean, low, high)  # its own generator: the same interval on every call
+        widths.append(high - low)
+    assert widths[0] < widths[1]
+
+
+@pytest.mark.parametrize("tasks, message", [
+    ([], "no task"),
+    ([(np.ones((1, 3)), [np.ones(2)])], "for 2 models or more"),
+    ([(np.ones((2, 3)), [np.ones(2)])], "one array of returns per model"),
+    ([(np.array([[1.0, 2.0], [np.nan, np.nan]]), [np.ones(2), np.ones(2)])], "a score on one seed at least"),
+])
+def test_kendall_over_tasks_refuses_what_it_cannot_rank(tasks, message):
+    with pytest.raises(ValueError, match=message):
+        kendall_over_tasks(tasks)
