@@ -1,5 +1,6 @@
 """The fast trust test on a tiny pendulum: its data are the oracle's runs, the true dynamics rank the planner's
-sequences perfectly, the same seeds give the same scores, and the command line reports and refuses as it should."""
+sequences perfectly, the same seeds give the same scores, a plugin model runs through it as a built-in does, and
+the command line reports, reads its own report back and refuses as it should."""
 
 from __future__ import annotations
 
@@ -113,8 +114,10 @@ def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tm
     assert out.count("### Data set: late") == 2 and out.count("### Against the closed loop") == 2
     assert "## Across 2 tasks" in out
     assert cli_main([*argv, "--format", "json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    printed = capsys.readouterr().out
+    report = json.loads(printed)
     assert report["tasks"]["pendulum"]["closed_loop"] == {"det_nn": -900.0, "gp": -300.0}
+    assert report["tasks"]["pendulum"]["closed_loop_per_seed"] == {"det_nn": [-900.0, -900.0], "gp": [-300.0, -300.0]}
     late = {env: report["tasks"][env]["agreement"]["late"] for env in ("pendulum", "reacher")}
     assert set(late["pendulum"]) >= {"one_step_mse", "horizon_mse", "ranking_rho", "regret"}
     assert "nll" not in late["pendulum"]  # one model alone has it
@@ -123,6 +126,7 @@ def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tm
     for score, summary in report["across_tasks"]["late"].items():
         taus = [late[env][score]["kendall_tau"] for env in late]
         assert summary["kendall_tau_mean"] == pytest.approx(sum(taus) / 2) and summary["tasks"] == 2
+        assert -1 <= summary["kendall_tau_low"] <= summary["kendall_tau_mean"] <= summary["kendall_tau_high"] <= 1
         assert summary["picks_the_best"] == sum(late[env][score]["picks_the_best"] for env in late)
         # The paper has the GP above det_nn on both (−417.49 against −424.68, −31.80 against −35.22), where the
         # store has it so on the pendulum only.
@@ -130,11 +134,44 @@ def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tm
             assert late[env][score]["picks_papers_best"] == (late[env][score]["picks"] == "gp")
         assert summary["papers_tasks"] == 2
 
+    # The report's scores set against the store again, without fitting: the same report.
+    saved = tmp_path / "trust.json"
+    saved.write_text(printed)
+    again = ["trust", "--envs", "pendulum,reacher", "--models", "det_nn,gp", "--results", str(store),
+             "--scores", str(saved)]
+    assert cli_main([*again, "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out) == report
+    assert cli_main(again) == 0 and "## Across 2 tasks" in capsys.readouterr().out
+    for argv, message in (
+            ([*again[:2], "hopper", *again[3:]], "has no trust test of hopper (it has: pendulum, reacher)"),
+            ([*again[:4], "det_nn,det_ensemble", *again[5:]], "has no scores of det_ensemble on pendulum"),
+            ([*again, "--data", str(folder)], "--data would change only a fit")):
+        assert cli_main(argv) == 2
+        assert message in capsys.readouterr().err
+
+
+def test_a_plugin_model_runs_through_the_trust_test_like_a_built_in(data, capsys):
+    """The ridge regression of tests/test_model_plugins.py, named as `module:Class`: fitted and scored as det_nn."""
+    folder, _ = data
+    argv = ["trust", "--env", "pendulum", "--models", "det_nn,test_model_plugins:Ridge", "--seeds", "0,1", "--data",
+            str(folder), *(x for k, v in TINY.items() for x in ("--set", f"{k}={v}")), "--format", "json"]
+    assert cli_main(argv) == 0
+    nn, ridge = json.loads(capsys.readouterr().out)["tasks"]["pendulum"]["models"]
+    assert ridge["model"] == "test_model_plugins:Ridge" and ridge["fit_s"] > 0
+    for data_set in DATA_SETS:
+        for score in ("one_step_mse", "horizon_mse", "ranking_rho", "regret"):
+            assert np.isfinite(ridge["per_seed"][data_set][score]).all()
+        assert ridge["scores"][data_set]["nll"] is None  # no variance, as det_nn
+        mean = np.mean(ridge["per_seed"][data_set]["one_step_mse"])
+        assert ridge["scores"][data_set]["one_step_mse"] == pytest.approx(mean)
+
 
 @pytest.mark.parametrize("argv, message", [
     (["--env", "pendulum", "--models", "oracle"], "the oracle is the truth the trust test scores against"),
     (["--env", "nowhere"], "unknown task 'nowhere'"),
     (["--env", "pendulum", "--models", "det_nn", "--results", "/nonexistent/r.db"], "does not exist"),
+    (["--env", "pendulum", "--scores", "/nonexistent/trust.json"], "not a report of `mbrl-mujoco trust --format json`"),
+    (["--env", "pendulum", "--scores", "t.json", "--set", "buffer_size=300"], "--set would change only a fit"),
 ])
 def test_bad_requests_are_clear_errors(capsys, argv, message):
     assert cli_main(["trust", *argv]) == 2

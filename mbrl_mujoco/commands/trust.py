@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a setting of the reference runs and the models where they read it, e.g. "
                              "--set buffer_size=500")
+    parser.add_argument("--scores", default=None, metavar="JSON",
+                        help="the models' scores (and timings) from an earlier `trust --format json` report instead "
+                             "of fitting them anew: to set them against a store again")
     parser.add_argument("--threads", type=positive_int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--format", choices=("markdown", "json"), default="markdown", help="output (default: markdown)")
 
@@ -53,20 +56,30 @@ def main(args: argparse.Namespace) -> int:
         models = parse_names(args.models, LEARNT_MODELS, "model", other=model_class)
         if "oracle" in models:
             raise ValueError("the oracle is the truth the trust test scores against; give learnt models")
+        if args.scores is not None:
+            given = [flag for flag, value in (("--data", args.data), ("--set", args.overrides),
+                                              ("--seeds", args.seeds)) if value]
+            if given:
+                raise ValueError(f"--scores reads scores fitted before; {', '.join(given)} would change only a fit")
+            saved = saved_scores(args.scores, envs, models)
         closed_loop = {}
         if args.results is not None:
             with ResultsStore(args.results, readonly=True) as store:
-                closed_loop = {env: closed_loop_means(store, env, args.profile, models) for env in envs}
+                closed_loop = {env: closed_loop_returns(store, env, args.profile, models) for env in envs}
         overrides = parse_set(args.overrides)
         if args.threads:
             set_threads(args.threads)
         tasks = {}
         for env in envs:
-            tic = time.perf_counter()
-            scores, timing = run_trust_test(env, models, profile=args.profile,
-                                            seeds=args.seeds or tuple(range(args.n_seeds)), data_dir=args.data,
-                                            overrides=overrides)
-            tasks[env] = TaskResult(scores, {**timing, "total": time.perf_counter() - tic}, closed_loop.get(env))
+            if args.scores is None:
+                tic = time.perf_counter()
+                scores, timing = run_trust_test(env, models, profile=args.profile,
+                                                seeds=args.seeds or tuple(range(args.n_seeds)), data_dir=args.data,
+                                                overrides=overrides)
+                timing = {**timing, "total": time.perf_counter() - tic}
+            else:
+                scores, timing = saved[env]
+            tasks[env] = TaskResult(scores, timing, closed_loop.get(env))
     except (ValueError, StoreError) as err:
         print(f"mbrl-mujoco trust: error: {err}", file=sys.stderr)
         return 2
@@ -79,22 +92,65 @@ def main(args: argparse.Namespace) -> int:
 
 @dataclass(frozen=True)
 class TaskResult:
-    """One task's trust test: each model's scores, the seconds it took, the closed-loop means (None without a
-    store)."""
+    """One task's trust test: each model's scores, the seconds it took, and each model's closed-loop return per
+    seed (`(S,)`, the mean over its episodes; None without a store)."""
 
     scores: list
     timing: dict[str, float]
-    closed_loop: dict[str, float] | None
+    closed_loop: dict[str, np.ndarray] | None
+
+    @property
+    def closed_loop_means(self) -> dict[str, float] | None:
+        return None if self.closed_loop is None else {m: float(r.mean()) for m, r in self.closed_loop.items()}
 
 
-def closed_loop_means(store, env: str, profile: str, models) -> dict[str, float]:
-    """Each model's mean return on `env` in `store` (its profile's own configuration), for the models that ran."""
+def saved_scores(path: str, envs, models) -> dict[str, tuple[list, dict[str, float]]]:
+    """env → (each model's `ModelScores`, the timings) of `envs` and `models` in the JSON report at `path` (`render`
+    with "json": its scores per seed)."""
+    import numpy as np
+
+    from mbrl_mujoco.trust_test import ModelScores
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            report = json.load(f)["tasks"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"--scores {path}: not a report of `mbrl-mujoco trust --format json` ({err})") from None
+    out = {}
+    for env in envs:
+        if env not in report:
+            raise ValueError(f"--scores {path} has no trust test of {env} (it has: {', '.join(report) or 'none'})")
+        saved = {m.get("model"): m for m in report[env].get("models", [])}
+        missing = [m for m in models if m not in saved]
+        if missing:
+            raise ValueError(f"--scores {path} has no scores of {', '.join(missing)} on {env} "
+                             f"(it has: {', '.join(map(str, saved)) or 'none'})")
+        try:
+            out[env] = ([ModelScores(m, {d: {k: np.array([math.nan if v is None else v for v in values], dtype=float)
+                                             for k, values in by_score.items()}
+                                         for d, by_score in saved[m]["per_seed"].items()},
+                                     saved[m]["fit_s"], saved[m]["score_s"]) for m in models],
+                        report[env]["timing_s"])
+        except (KeyError, TypeError, AttributeError, ValueError) as err:
+            raise ValueError(f"--scores {path}: {env} has no scores per seed of each model ({err!r}); only reports "
+                             f"of this version of `mbrl-mujoco trust --format json` hold them") from None
+    return out
+
+
+def closed_loop_returns(store, env: str, profile: str, models) -> dict[str, np.ndarray]:
+    """Each model's return per seed on `env` in `store` (its profile's own configuration; the mean over the
+    episodes, whose mean over seeds is the paper's statistic), for the models that ran."""
     from mbrl_mujoco.statistics import summarize
 
     cells = [c for c in summarize(store, profile=profile) if c.env == env and not c.variant and c.model in models]
     if not cells:
         raise ValueError(f"{store.path} has no finished {profile} run of {env} for {', '.join(models)}")
-    return {c.model: c.mean for c in cells}
+    return {c.model: c.returns.mean(axis=1) for c in cells}
+
+
+def _compared(scores, closed_loop, data_set: str, score: str) -> list:
+    """The models of `scores` that have a closed-loop return and the score on `data_set`."""
+    return [m for m in scores if m.model in closed_loop and not math.isnan(m.mean(data_set, score))]
 
 
 def agreement(scores, closed_loop: dict[str, float], data_set: str = "late", env: str | None = None
@@ -110,7 +166,7 @@ def agreement(scores, closed_loop: dict[str, float], data_set: str = "late", env
 
     out = {}
     for score, higher in HIGHER_IS_BETTER.items():
-        common = [m for m in scores if m.model in closed_loop and not math.isnan(m.mean(data_set, score))]
+        common = _compared(scores, closed_loop, data_set, score)
         if higher is None or len(common) < 2:
             continue
         returns = [closed_loop[m.model] for m in common]
@@ -125,20 +181,34 @@ def agreement(scores, closed_loop: dict[str, float], data_set: str = "late", env
 
 
 def across_tasks(tasks: dict[str, TaskResult]) -> dict[str, dict[str, dict]]:
-    """data set → score → over the tasks with a closed loop: the mean, least and largest Kendall τ, the tasks, on
-    how many the score picks the closed loop's best, and on how many of those the paper ran the paper's best."""
-    from mbrl_mujoco.trust_test import DATA_SETS
+    """data set → score → over the tasks with a closed loop: the mean Kendall τ with its 95 % interval from
+    resampling the seeds within each task (`trust.kendall_over_tasks` says why the seeds and not the tasks), the
+    tasks, on how many the score picks the closed loop's best, and on how many of those the paper ran the paper's
+    best."""
+    import numpy as np
 
+    from mbrl_mujoco.trust import kendall_over_tasks
+    from mbrl_mujoco.trust_test import DATA_SETS, HIGHER_IS_BETTER
+
+    compared = {env: t for env, t in tasks.items() if t.closed_loop}
     out: dict[str, dict[str, dict]] = {}
     for data_set in DATA_SETS:
-        per_task = [agreement(t.scores, t.closed_loop, data_set, env) for env, t in tasks.items() if t.closed_loop]
-        for score in dict.fromkeys(k for a in per_task for k in a):
-            taus = [a[score]["kendall_tau"] for a in per_task if score in a]
+        per_task = {env: agreement(t.scores, t.closed_loop_means, data_set, env) for env, t in compared.items()}
+        for score in dict.fromkeys(k for a in per_task.values() for k in a):
+            sign = 1 if HIGHER_IS_BETTER[score] else -1
+            envs = [env for env, a in per_task.items() if score in a]
+            seeds = []
+            for env in envs:
+                models = _compared(compared[env].scores, compared[env].closed_loop, data_set, score)
+                seeds.append((sign * np.stack([m.scores[data_set][score] for m in models]),
+                              [compared[env].closed_loop[m.model] for m in models]))
+            mean, low, high = kendall_over_tasks(seeds)
+            picks = [per_task[env][score] for env in envs]
             out.setdefault(data_set, {})[score] = {
-                "kendall_tau_mean": sum(taus) / len(taus), "kendall_tau_min": min(taus), "kendall_tau_max": max(taus),
-                "tasks": len(taus), "picks_the_best": sum(a[score]["picks_the_best"] for a in per_task if score in a),
-                "papers_tasks": sum(a[score]["picks_papers_best"] is not None for a in per_task if score in a),
-                "picks_papers_best": sum(bool(a[score]["picks_papers_best"]) for a in per_task if score in a)}
+                "kendall_tau_mean": mean, "kendall_tau_low": low, "kendall_tau_high": high, "tasks": len(envs),
+                "picks_the_best": sum(a["picks_the_best"] for a in picks),
+                "papers_tasks": sum(a["picks_papers_best"] is not None for a in picks),
+                "picks_papers_best": sum(bool(a["picks_papers_best"]) for a in picks)}
     return out
 
 
@@ -154,20 +224,23 @@ def render(tasks: dict[str, TaskResult], fmt: str) -> str:
                         "scores": {d: {k: _finite(m.mean(d, k)) for k in SCORES} for d in DATA_SETS},
                         "per_seed": {d: {k: [_finite(float(x)) for x in m.scores[d][k]] for k in SCORES}
                                      for d in DATA_SETS}} for m in t.scores],
-            **({"closed_loop": t.closed_loop, "agreement": {d: agreement(t.scores, t.closed_loop, d, env) for d in DATA_SETS}}
+            **({"closed_loop": t.closed_loop_means,
+                "closed_loop_per_seed": {m: r.tolist() for m, r in t.closed_loop.items()},
+                "agreement": {d: agreement(t.scores, t.closed_loop_means, d, env) for d in DATA_SETS}}
                if t.closed_loop else {}),
         } for env, t in tasks.items()}, "across_tasks": across_tasks(tasks)}, indent=2)
     from mbrl_mujoco.viz.tables import task_label
 
     lines = []
     for env, t in tasks.items():
-        lines += [f"## {task_label(env)}", "", render_task(env, t.scores, t.timing, t.closed_loop), ""]
+        lines += [f"## {task_label(env)}", "", render_task(env, t.scores, t.timing, t.closed_loop_means), ""]
     summary = across_tasks(tasks)
     if len(tasks) > 1 and summary:
         lines += [f"## Across {len(tasks)} tasks", "",
-                  "_Kendall's τ with the closed-loop ranking, its mean over the tasks [least, largest]; on how "
-                  "many tasks the score puts first the closed loop's best; and, where the paper ran the task and "
-                  "these models, on how many its pick is the paper's best_", ""]
+                  "_Kendall's τ with the closed-loop ranking, its mean over the tasks [95 % interval, from "
+                  "resampling the seeds of the trust test and of the closed loop within each task]; on how many "
+                  "tasks the score puts first the closed loop's best; and, where the paper ran the task and these "
+                  "models, on how many its pick is the paper's best_", ""]
         scores = list(dict.fromkeys(k for d in summary.values() for k in d))
         lines += markdown_table(["score", *summary], [[LABELS[k], *(_summary(summary[d].get(k)) for d in summary)]
                                                       for k in scores])
@@ -178,7 +251,7 @@ def _summary(a: dict | None) -> str:
     if a is None:
         return "–"
     paper = f"; the paper's best on {a['picks_papers_best']} of {a['papers_tasks']}" if a["papers_tasks"] else ""
-    return (f"τ {a['kendall_tau_mean']:.2f} [{a['kendall_tau_min']:.2f}, {a['kendall_tau_max']:.2f}], "
+    return (f"τ {a['kendall_tau_mean']:.2f} [{a['kendall_tau_low']:.2f}, {a['kendall_tau_high']:.2f}], "
             f"best on {a['picks_the_best']} of {a['tasks']}{paper}")
 
 
