@@ -28,6 +28,12 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
     ("planners", "paper", "table_paper.md", []),
 ]
 PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): Figure 1, curves, compute time, aggregate
+TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum,reacher", "--profile", "paper",
+         "--models", "det_nn,det_ensemble,concrete_dropout,anchored_ensemble,gp",
+         "--results", str(RESULTS / "paper" / "results.db")]
+"""The trust test of the paper profile against its closed loop. Fitting it is `TRUST --data DIR --threads 1
+--format json > results/paper/trust.json` (about an hour and a half); the published files read that report back
+(`trust_report`)."""
 
 
 def plot_args(folder: str, profile: str, out: Path) -> list[str]:
@@ -44,6 +50,16 @@ def table(folder: str, profile: str, *extra: str) -> str:
         status = cli_main(["table", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), *extra])
     if status != 0:
         raise SystemExit(f"table of results/{folder} failed with status {status}")
+    return out.getvalue()
+
+
+def trust_report(fmt: str) -> str:
+    """What `mbrl-mujoco trust` (`TRUST`) prints in `fmt` from the scores of results/paper/trust.json."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        status = cli_main([*TRUST, "--scores", str(RESULTS / "paper" / "trust.json"), "--format", fmt])
+    if status != 0:
+        raise SystemExit(f"trust of results/paper/trust.json failed with status {status}")
     return out.getvalue()
 
 
@@ -81,6 +97,8 @@ def readme_blocks(readme: str) -> str:
         *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), "",  # faithful rows
     ])
     readme = replace_block(readme, "paper diagnostics", diagnostics_rows(paper_table))
+    across = (paper / "trust.md").read_text().split("\n## Across 4 tasks\n")[1]
+    readme = replace_block(readme, "paper trust", [*table_rows(across), ""])
     return replace_block(readme, "planners paper", [
         "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:", "",
         *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), "",
@@ -104,6 +122,9 @@ def main() -> None:
     for folder, profile, name, extra in PUBLISHED:
         (RESULTS / folder / name).write_text(table(folder, profile, *extra))
         print(f"wrote results/{folder}/{name}")
+    for name, fmt in (("trust.json", "json"), ("trust.md", "markdown")):
+        (RESULTS / "paper" / name).write_text(trust_report(fmt))
+        print(f"wrote results/paper/{name}")
     for folder, profile in PLOTTED:
         if cli_main(plot_args(folder, profile, RESULTS / folder)) != 0:
             raise SystemExit(f"plot of results/{folder} failed")

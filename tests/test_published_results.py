@@ -23,6 +23,13 @@ def test_committed_tables_are_the_table_command_on_the_committed_store(folder, p
         "`python results/publish.py`")
 
 
+@pytest.mark.parametrize("name, fmt", [("trust.json", "json"), ("trust.md", "markdown")])
+def test_the_committed_trust_test_is_the_trust_command_on_its_report_and_the_store(name, fmt):
+    assert (RESULTS / "paper" / name).read_text() == publish.trust_report(fmt), (
+        f"results/paper/{name} is not what `trust --scores results/paper/trust.json` gives on the committed store; "
+        "regenerate it with `python results/publish.py`")
+
+
 def test_publish_plots_figure1_as_png_and_pdf_from_the_committed_store(tmp_path, capsys):
     """publish.py's own plot call, on the committed paper store, into a temporary folder (results/ is left as is)."""
     from mbrl_mujoco.cli import main as cli_main

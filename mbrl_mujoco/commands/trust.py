@@ -107,10 +107,6 @@ class TaskResult:
 def saved_scores(path: str, envs, models) -> dict[str, tuple[list, dict[str, float]]]:
     """env → (each model's `ModelScores`, the timings) of `envs` and `models` in the JSON report at `path` (`render`
     with "json": its scores per seed)."""
-    import numpy as np
-
-    from mbrl_mujoco.trust_test import ModelScores
-
     try:
         with open(path, encoding="utf-8") as f:
             report = json.load(f)["tasks"]
@@ -126,15 +122,22 @@ def saved_scores(path: str, envs, models) -> dict[str, tuple[list, dict[str, flo
             raise ValueError(f"--scores {path} has no scores of {', '.join(missing)} on {env} "
                              f"(it has: {', '.join(map(str, saved)) or 'none'})")
         try:
-            out[env] = ([ModelScores(m, {d: {k: np.array([math.nan if v is None else v for v in values], dtype=float)
-                                             for k, values in by_score.items()}
-                                         for d, by_score in saved[m]["per_seed"].items()},
-                                     saved[m]["fit_s"], saved[m]["score_s"]) for m in models],
-                        report[env]["timing_s"])
+            out[env] = [_model_scores(saved[m]) for m in models], report[env]["timing_s"]
         except (KeyError, TypeError, AttributeError, ValueError) as err:
             raise ValueError(f"--scores {path}: {env} has no scores per seed of each model ({err!r}); only reports "
                              f"of this version of `mbrl-mujoco trust --format json` hold them") from None
     return out
+
+
+def _model_scores(saved: dict):
+    """A model's `ModelScores` from its entry in a JSON report (null for NaN)."""
+    import numpy as np
+
+    from mbrl_mujoco.trust_test import ModelScores
+
+    per_seed = {d: {k: np.array([math.nan if v is None else v for v in values], dtype=float)
+                    for k, values in by_score.items()} for d, by_score in saved["per_seed"].items()}
+    return ModelScores(saved["model"], per_seed, saved["fit_s"], saved["score_s"])
 
 
 def closed_loop_returns(store, env: str, profile: str, models) -> dict[str, np.ndarray]:
