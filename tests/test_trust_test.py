@@ -142,10 +142,28 @@ def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tm
     assert cli_main([*again, "--format", "json"]) == 0
     assert json.loads(capsys.readouterr().out) == report
     assert cli_main(again) == 0 and "## Across 2 tasks" in capsys.readouterr().out
+
+    # Fitted a model at a time, the two reports read together: the same scores and agreement, the timings summed.
+    parts = []
+    for model in ("det_nn", "gp"):
+        parts.append(tmp_path / f"{model}.json")
+        assert cli_main([*argv[:4], model, *argv[5:], "--format", "json"]) == 0
+        parts[-1].write_text(capsys.readouterr().out)
+    both = [*again[:-2], "--scores", str(parts[0]), "--scores", str(parts[1]), "--format", "json"]
+    assert cli_main(both) == 0
+    joined = json.loads(capsys.readouterr().out)
+    assert joined["across_tasks"] == report["across_tasks"]
+    for env in ("pendulum", "reacher"):
+        assert joined["tasks"][env]["agreement"] == report["tasks"][env]["agreement"]
+        assert [m["per_seed"] for m in joined["tasks"][env]["models"]] == [
+            m["per_seed"] for m in report["tasks"][env]["models"]]
+        alone = [json.loads(p.read_text())["tasks"][env]["timing_s"]["total"] for p in parts]
+        assert joined["tasks"][env]["timing_s"]["total"] == pytest.approx(sum(alone))
     for argv, message in (
             ([*again[:2], "hopper", *again[3:]], "has no trust test of hopper (it has: pendulum, reacher)"),
             ([*again[:4], "det_nn,det_ensemble", *again[5:]], "has no scores of det_ensemble on pendulum"),
-            ([*again, "--data", str(folder)], "--data would change only a fit")):
+            ([*again, "--data", str(folder)], "--data would change only a fit"),
+            ([*again, "--scores", str(saved)], "det_nn on pendulum is in both")):
         assert cli_main(argv) == 2
         assert message in capsys.readouterr().err
 

@@ -35,9 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a setting of the reference runs and the models where they read it, e.g. "
                              "--set buffer_size=500")
-    parser.add_argument("--scores", default=None, metavar="JSON",
+    parser.add_argument("--scores", action="append", default=None, metavar="REPORT",
                         help="the models' scores (and timings) from an earlier `trust --format json` report instead "
-                             "of fitting them anew: to set them against a store again")
+                             "of fitting them anew, to set them against a store again; more than once, a task's "
+                             "models from the reports that hold them")
     parser.add_argument("--threads", type=positive_int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--format", choices=("markdown", "json"), default="markdown", help="output (default: markdown)")
 
@@ -104,28 +105,44 @@ class TaskResult:
         return None if self.closed_loop is None else {m: float(r.mean()) for m, r in self.closed_loop.items()}
 
 
-def saved_scores(path: str, envs, models) -> dict[str, tuple[list, dict[str, float]]]:
-    """env → (each model's `ModelScores`, the timings) of `envs` and `models` in the JSON report at `path` (`render`
-    with "json": its scores per seed)."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            report = json.load(f)["tasks"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ValueError(f"--scores {path}: not a report of `mbrl-mujoco trust --format json` ({err})") from None
+def saved_scores(paths: list[str], envs, models) -> dict[str, tuple[list, dict[str, float]]]:
+    """env → (each model's `ModelScores`, the timings) of `envs` and `models` in the JSON reports at `paths` (`render`
+    with "json": its scores per seed). A task's models may come from several reports (a task fitted a few models at
+    a time), each model from one; the task's timings are then the sums of theirs, as if fitted in one call."""
+    reports = []
+    for path in paths:
+        try:
+            with open(path, encoding="utf-8") as f:
+                reports.append((path, json.load(f)["tasks"]))
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"--scores {path}: not a report of `mbrl-mujoco trust --format json` ({err})") from None
     out = {}
     for env in envs:
-        if env not in report:
-            raise ValueError(f"--scores {path} has no trust test of {env} (it has: {', '.join(report) or 'none'})")
-        saved = {m.get("model"): m for m in report[env].get("models", [])}
-        missing = [m for m in models if m not in saved]
+        held = [(path, report[env]) for path, report in reports if env in report]
+        if not held:
+            tasks = ", ".join(dict.fromkeys(e for _, report in reports for e in report)) or "none"
+            raise ValueError(f"--scores {', '.join(paths)} has no trust test of {env} (it has: {tasks})")
+        found: dict[str, tuple[str, dict]] = {}
+        timing: dict[str, float] = {}
+        for path, task in held:
+            entries = [e for e in task.get("models", []) if e.get("model") in models]
+            for entry in entries:
+                if entry["model"] in found:
+                    raise ValueError(f"--scores: {entry['model']} on {env} is in both {found[entry['model']][0]} "
+                                     f"and {path}")
+                found[entry["model"]] = path, entry
+            for key, seconds in (task.get("timing_s", {}) if entries else {}).items():
+                timing[key] = timing.get(key, 0.0) + seconds
+        missing = [m for m in models if m not in found]
         if missing:
-            raise ValueError(f"--scores {path} has no scores of {', '.join(missing)} on {env} "
-                             f"(it has: {', '.join(map(str, saved)) or 'none'})")
+            have = ", ".join(dict.fromkeys(str(e.get("model")) for _, task in held for e in task.get("models", [])))
+            raise ValueError(f"--scores {', '.join(path for path, _ in held)} has no scores of {', '.join(missing)} "
+                             f"on {env} (it has: {have or 'none'})")
         try:
-            out[env] = [_model_scores(saved[m]) for m in models], report[env]["timing_s"]
+            out[env] = [_model_scores(found[m][1]) for m in models], timing
         except (KeyError, TypeError, AttributeError, ValueError) as err:
-            raise ValueError(f"--scores {path}: {env} has no scores per seed of each model ({err!r}); only reports "
-                             f"of this version of `mbrl-mujoco trust --format json` hold them") from None
+            raise ValueError(f"--scores: {env} has no scores per seed of each model ({err!r}); only reports of this "
+                             f"version of `mbrl-mujoco trust --format json` hold them") from None
     return out
 
 
