@@ -271,8 +271,13 @@ def _summary(a: dict | None) -> str:
     if a is None:
         return "–"
     paper = f"; the paper's best on {a['picks_papers_best']} of {a['papers_tasks']}" if a["papers_tasks"] else ""
-    return (f"τ {a['kendall_tau_mean']:.2f} [{a['kendall_tau_low']:.2f}, {a['kendall_tau_high']:.2f}], "
+    return (f"τ {_tau(a['kendall_tau_mean'])} [{_tau(a['kendall_tau_low'])}, {_tau(a['kendall_tau_high'])}], "
             f"best on {a['picks_the_best']} of {a['tasks']}{paper}")
+
+
+def _tau(x: float) -> str:
+    """Two decimals; a mean of τ that is 0 but for rounding (−1e-17) is 0.00, not −0.00."""
+    return f"{x:.2f}".replace("-0.00", "0.00")
 
 
 def render_task(env: str, scores, timing: dict[str, float], closed_loop: dict[str, float] | None) -> str:
