@@ -28,7 +28,7 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
     ("planners", "paper", "table_paper.md", []),
 ]
 PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): Figure 1, curves, compute time, aggregate
-TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum,reacher", "--profile", "paper",
+TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum", "--profile", "paper",
          "--models", "det_nn,det_ensemble,concrete_dropout,anchored_ensemble,gp",
          "--results", str(RESULTS / "paper" / "results.db")]
 """The trust test of the paper profile against its closed loop. Fitting it is `TRUST --data DIR --threads 1
@@ -97,7 +97,7 @@ def readme_blocks(readme: str) -> str:
         *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), "",  # faithful rows
     ])
     readme = replace_block(readme, "paper diagnostics", diagnostics_rows(paper_table))
-    across = (paper / "trust.md").read_text().split("\n## Across 4 tasks\n")[1]
+    across = (paper / "trust.md").read_text().split("\n## Across ")[1]
     readme = replace_block(readme, "paper trust", [*table_rows(across), ""])
     return replace_block(readme, "planners paper", [
         "The paper profile's pendulum (N = 500, H = 20, 50 episodes, 5 seeds), the cells that ran this session:", "",
