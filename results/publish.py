@@ -28,12 +28,6 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
     ("planners", "paper", "table_paper.md", []),
 ]
 PLOTTED = [("quick", "quick"), ("paper", "paper")]  # (folder, profile): Figure 1, curves, compute time, aggregate
-TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum", "--profile", "paper",
-         "--models", "det_nn,det_ensemble,concrete_dropout,anchored_ensemble,gp",
-         "--results", str(RESULTS / "paper" / "results.db")]
-"""The trust test of the paper profile against its closed loop. Fitting it is `TRUST --data DIR --threads 1
---format json > results/paper/trust.json` (about an hour and a half); the published files read that report back
-(`trust_report`)."""
 
 
 def plot_args(folder: str, profile: str, out: Path) -> list[str]:
@@ -51,6 +45,14 @@ def table(folder: str, profile: str, *extra: str) -> str:
     if status != 0:
         raise SystemExit(f"table of results/{folder} failed with status {status}")
     return out.getvalue()
+
+
+TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum", "--profile", "paper",
+         "--models", "det_nn,det_ensemble,concrete_dropout,anchored_ensemble,gp",
+         "--results", str(RESULTS / "paper" / "results.db")]
+"""The trust test of the paper profile against its closed loop. Fitting it is `TRUST --data DIR --threads 1
+--format json > results/paper/trust.json` (about an hour and a half); the published files read that report back
+(`trust_report`)."""
 
 
 def trust_report(fmt: str) -> str:
