@@ -36,7 +36,7 @@ PAGES = {  # the pages that quote the published tables, and the generated blocks
     "docs/results-quick.md": ("quick returns", "quick aggregate", "quick improvement"),
     "docs/planners.md": ("planners quick", "planners paper"),
     "docs/results-paper.md": ("paper tables", "paper aggregate"),
-    "docs/trust.md": ("paper diagnostics",),
+    "docs/trust.md": ("paper trust", "paper diagnostics"),
 }
 
 
@@ -55,6 +55,24 @@ def table(folder: str, profile: str, *extra: str) -> str:
         status = cli_main(["table", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), *extra])
     if status != 0:
         raise SystemExit(f"table of results/{folder} failed with status {status}")
+    return out.getvalue()
+
+
+TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum", "--profile", "paper",
+         "--models", "det_nn,det_ensemble,concrete_dropout,anchored_ensemble,gp",
+         "--results", str(RESULTS / "paper" / "results.db")]
+"""The trust test of the paper profile against its closed loop. Fitting it is `TRUST --data DIR --threads 1
+--format json > results/paper/trust.json` (about an hour and a half); the published files read that report back
+(`trust_report`)."""
+
+
+def trust_report(fmt: str) -> str:
+    """What `mbrl-mujoco trust` (`TRUST`) prints in `fmt` from the scores of results/paper/trust.json."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        status = cli_main([*TRUST, "--scores", str(RESULTS / "paper" / "trust.json"), "--format", fmt])
+    if status != 0:
+        raise SystemExit(f"trust of results/paper/trust.json failed with status {status}")
     return out.getvalue()
 
 
@@ -107,6 +125,7 @@ def blocks() -> dict[str, list[str]]:
         "paper aggregate": [  # the faithful rows
             *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), ""],
         "paper diagnostics": diagnostics_rows(paper_table),
+        "paper trust": [*table_rows((paper / "trust.md").read_text().split("\n## Across ")[1]), ""],
     }
 
 
@@ -143,6 +162,9 @@ def main() -> None:
     for folder, profile, name, extra in PUBLISHED:
         (RESULTS / folder / name).write_text(table(folder, profile, *extra))
         print(f"wrote results/{folder}/{name}")
+    for name, fmt in (("trust.json", "json"), ("trust.md", "markdown")):
+        (RESULTS / "paper" / name).write_text(trust_report(fmt))
+        print(f"wrote results/paper/{name}")
     for folder, profile in PLOTTED:
         if cli_main(plot_args(folder, profile, RESULTS / folder)) != 0:
             raise SystemExit(f"plot of results/{folder} failed")
