@@ -18,12 +18,18 @@ from mbrl_mujoco.cli import main as cli_main
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = REPO / "results"
 
+MUJOCO = ["--backend", "mujoco"]
+"""results/paper's tables and figures are those of its runs on MuJoCo: the walkers' faithful cells run on the
+pybullet backend (README, "The walkers' world, and which engine runs them") and are published apart
+(table_pybullet.md) until one table holds all six tasks."""
+
 PUBLISHED = [  # (folder, profile, file, extra table options)
     ("quick", "quick", "table.md", []),
     ("quick", "quick", "table.json", ["--format", "json"]),
-    ("paper", "paper", "table.md", []),
-    ("paper", "paper", "table.json", ["--format", "json"]),
-    ("paper", "paper", "comparison.md", ["--against-paper"]),
+    ("paper", "paper", "table.md", MUJOCO),
+    ("paper", "paper", "table.json", [*MUJOCO, "--format", "json"]),
+    ("paper", "paper", "comparison.md", [*MUJOCO, "--against-paper"]),
+    ("paper", "paper", "table_pybullet.md", ["--backend", "pybullet"]),
     ("planners", "quick", "table_quick.md", []),
     ("planners", "paper", "table_paper.md", []),
 ]
@@ -36,7 +42,7 @@ def plot_args(folder: str, profile: str, out: Path) -> list[str]:
     every variant beside its faithful row in the ablations' figures, each figure as PNG for the README and as PDF
     (vector, fonts embedded) for a paper."""
     return ["plot", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), "--out", str(out),
-            "--format", "png,pdf"]
+            "--format", "png,pdf", *(MUJOCO if folder == "paper" else [])]
 
 
 def table(folder: str, profile: str, *extra: str) -> str:
