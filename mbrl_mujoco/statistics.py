@@ -15,10 +15,13 @@ from mbrl_mujoco.machine import describe
 from mbrl_mujoco.models import MODEL_NAMES
 from mbrl_mujoco.profiles import held_variants, variant_label
 from mbrl_mujoco.results import ResultsStore, RunEpisodes, RunRecord, StoreError
-from mbrl_mujoco.tasks import TASK_NAMES
+from mbrl_mujoco.tasks import DEFAULT_VARIANT, TASK_NAMES, task_class
 
 SAMPLE_EFFICIENCY_FRACTION = 0.8
 """Sample efficiency: episodes until the seed-mean return first reaches this fraction of the way random → oracle."""
+FAITHFUL = "faithful"
+"""The backend selection `summarize(backend=FAITHFUL)`: each task's runs on its variant's `Task.faithful_backend`
+(the paper's walkers on PyBullet, every other task on MuJoCo), one group across engines."""
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 0
 
@@ -41,6 +44,7 @@ class CellSummary:
     env: str
     model: str
     backend: str
+    """The backend its runs ran on, or FAITHFUL for a cell selected as its task's faithful engine (`engine`)."""
     profile: str
     config_hash: str
     variant: str
@@ -67,6 +71,8 @@ class CellSummary:
     episode_diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     """name → `(S × E)`: every stored diagnostic per seed and episode (NaN where not defined: episode 0 is
     measured before any model)."""
+    engine: str = ""
+    """The backend its runs ran on ('' where that is `backend` itself)."""
     platforms: tuple[str, ...] = ()
     """Where its runs computed (`machine.describe`, one entry per distinct platform; 'not recorded' for runs
     stored before platforms were)."""
@@ -183,9 +189,11 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
     over episodes 1… (the planned ones; episode 0 when it ran only one) and seeds, from the oracle of the same task
     options (its profile's own where there are several). Without an oracle run the field stays None.
     """
+    faithful = backend == FAITHFUL
     by_variant: dict[tuple[str, str, str, str, str], list[RunRecord]] = {}
-    for run in store.runs(status="done", profile=profile, backend=backend):
-        by_variant.setdefault((*run.cell, run.identity), []).append(run)  # runs come oldest first
+    for run in store.runs(status="done", profile=profile, backend=None if faithful else backend):
+        if not faithful or run.backend == faithful_backend(run):
+            by_variant.setdefault((*run.cell, run.identity), []).append(run)  # runs come oldest first
     labels, held = {}, {}
     for key, runs in by_variant.items():
         labels[key], held[key] = _variant(runs[-1])
@@ -205,7 +213,8 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
         wall = float(np.nansum(eps.wall))
         diagnostics = {name: _nanmean(values) for name, values in sorted(eps.diagnostics.items())}
         cells.append(CellSummary(
-            run_ids=tuple(sorted(run.id for run in runs)), env=key[0], model=key[1], backend=key[2], profile=key[3],
+            run_ids=tuple(sorted(run.id for run in runs)), env=key[0], model=key[1],
+            backend=FAITHFUL if faithful else key[2], engine=key[2] if faithful else "", profile=key[3],
             config_hash=runs[0].config_hash, variant=labels[key], held=held[key], returns=returns, count=count,
             mean=mean, se=se, se_seed=se_seed,
             ci_low=low, ci_high=high, robustness=robust, curve_mean=returns.mean(axis=0),
@@ -214,6 +223,15 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
         ))
     return _with_sample_efficiency(cells, [canonical_json(by_variant[key][-1].config.get("task_options", {}))
                                            for key in keys])
+
+
+def faithful_backend(run: RunRecord) -> str:
+    """The `Task.faithful_backend` of a stored run's task variant; a task this version does not know is MuJoCo's."""
+    options = run.config.get("task_options", {})
+    try:
+        return task_class(run.env, options.get("variant", DEFAULT_VARIANT)).faithful_backend
+    except (ValueError, KeyError, ImportError):
+        return "mujoco"
 
 
 def _variant(run: RunRecord) -> tuple[str, tuple[str, ...]]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import re
 from pathlib import Path
 
@@ -20,18 +21,17 @@ from mbrl_mujoco.cli import main as cli_main
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = REPO / "results"
 
-MUJOCO = ["--backend", "mujoco"]
-"""results/paper's tables and figures are those of its runs on MuJoCo: the walkers' faithful cells run on the
-pybullet backend (docs/tasks.md, "The walkers' world, and which engine runs them") and are published apart
-(table_pybullet.md) until one table holds all six tasks."""
+FAITHFUL = ["--backend", "faithful"]
+"""results/paper's tables and figures hold each task's runs on the engine of the environment it rebuilds: the
+walkers' on the pybullet backend, in pybullet-gym's world (docs/tasks.md, "The walkers' world, and which engine runs
+them"), the other four tasks' on MuJoCo."""
 
 PUBLISHED = [  # (folder, profile, file, extra table options)
     ("quick", "quick", "table.md", []),
     ("quick", "quick", "table.json", ["--format", "json"]),
-    ("paper", "paper", "table.md", MUJOCO),
-    ("paper", "paper", "table.json", [*MUJOCO, "--format", "json"]),
-    ("paper", "paper", "comparison.md", [*MUJOCO, "--against-paper"]),
-    ("paper", "paper", "table_pybullet.md", ["--backend", "pybullet"]),
+    ("paper", "paper", "table.md", FAITHFUL),
+    ("paper", "paper", "table.json", [*FAITHFUL, "--format", "json"]),
+    ("paper", "paper", "comparison.md", [*FAITHFUL, "--against-paper"]),
     ("planners", "quick", "table_quick.md", []),
     ("planners", "paper", "table_paper.md", []),
 ]
@@ -41,7 +41,7 @@ PAGES = {  # the pages that quote the published tables, and the generated blocks
     "README.md": ("headline",),
     "docs/results-quick.md": ("quick returns", "quick aggregate", "quick improvement"),
     "docs/planners.md": ("planners quick", "planners paper"),
-    "docs/results-paper.md": ("paper tables", "paper aggregate"),
+    "docs/results-paper.md": ("paper tables", "paper aggregate", "walker campaign"),
     "docs/trust.md": ("paper trust", "paper diagnostics"),
 }
 
@@ -51,7 +51,45 @@ def plot_args(folder: str, profile: str, out: Path) -> list[str]:
     every variant beside its faithful row in the ablations' figures, each figure as PNG for the README and the site,
     and as PDF (vector, fonts embedded) for a paper."""
     return ["plot", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), "--out", str(out),
-            "--format", "png,pdf", *(MUJOCO if folder == "paper" else [])]
+            "--format", "png,pdf", *(FAITHFUL if folder == "paper" else [])]
+
+
+WALKERS = ("hopper", "half_cheetah")
+WALKER_SEEDS = 5
+WALKER_ORACLE_EPISODES = 11
+"""The walkers' campaign (results/paper/run_walkers.sh): 5 seeds of every model on the pybullet backend, the
+oracle's 10 planned episodes a seed (it does not learn), and concrete dropout left to a GPU (benchmarks/gpu.sh)."""
+
+
+def walker_campaign(cells: list[dict]) -> list[str]:
+    """A row per model, a column per walker: its seeds done in `cells` (table.json's), or what is left of it,
+    in core-hours estimated as `bench --dry-run` does (`profiles.cost_estimate`), and the total left."""
+    from mbrl_mujoco.models import MODEL_NAMES
+    from mbrl_mujoco.profiles import cost_estimate, resolve_config
+    from mbrl_mujoco.viz.tables import row_label, task_label
+
+    done = {(c["task"], c["model"]): c["seeds"] for c in cells if c["variant"] == "" and c["engine"] == "pybullet"}
+    lines = ["| Model | " + " | ".join(task_label(env) for env in WALKERS) + " |", "| --- |" + " --- |" * len(WALKERS)]
+    left = gpu = 0.0
+    for model in MODEL_NAMES:
+        row = []
+        for env in WALKERS:
+            config = resolve_config(env, model, profile="paper", backend="pybullet", seeds=tuple(range(WALKER_SEEDS)),
+                                    episodes=WALKER_ORACLE_EPISODES if model == "oracle" else None, device="cpu")
+            hours = cost_estimate(config) / 3600 * (1 - done.get((env, model), 0) / WALKER_SEEDS)
+            if model == "concrete_dropout":
+                gpu += hours
+                row.append(f"GPU work: {hours:.0f} core-hours on this CPU")
+            elif (env, model) in done:
+                left += hours
+                seeds = done[(env, model)]
+                row.append("done" if seeds == WALKER_SEEDS else f"{seeds} of {WALKER_SEEDS} seeds, {hours:.1f} left")
+            else:
+                left += hours
+                row.append(f"to run, {hours:.1f}")
+        lines.append(f"| {row_label((model, ''))} | " + " | ".join(row) + " |")
+    return [*lines, "", f"Left to run on a CPU: about {left:.0f} core-hours (0.6 to 3 times the true time), besides "
+            f"concrete dropout's {gpu:.0f}, which are GPU work.", ""]
 
 
 def table(folder: str, profile: str, *extra: str) -> str:
@@ -131,6 +169,7 @@ def blocks() -> dict[str, list[str]]:
         "paper aggregate": [  # the faithful rows
             *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), ""],
         "paper diagnostics": diagnostics_rows(paper_table),
+        "walker campaign": walker_campaign(json.loads((paper / "table.json").read_text())["cells"]),
         "paper trust": [*table_rows((paper / "trust.md").read_text().split("\n## Across ")[1]), ""],
     }
 

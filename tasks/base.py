@@ -108,6 +108,10 @@ class Task(abc.ABC):
     bullet_world: ClassVar[BulletWorld] = BulletWorld()
     """The world of the pybullet backend: the default emulates MuJoCo's rules; a paper variant sets its original
     environment's (the cart-poles only its link damping 0.04, which their MJCF's drag spheres reproduce)."""
+    faithful_backend: ClassVar[str] = "mujoco"
+    """The backend whose world is the environment this variant rebuilds, where its faithful cells run (`table
+    --backend faithful`): MuJoCo for Gymnasium's tasks and the paper's pendulums and reacher, PyBullet for the
+    paper's walkers (pybullet-gym's world, which no MuJoCo setting reproduces: docs/tasks.md)."""
     model_width: ClassVar[tuple[int, int]] = (2, 200)
     """(layers, width) of every NN model on this task in the paper profile, for a task outside the paper's Table 4
     (a plugin); the paper's tasks take theirs from the NN classes' `paper_hidden` (Table 4)."""

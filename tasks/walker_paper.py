@@ -28,6 +28,7 @@ class PaperWalker(Task):
     """A planar walker of pybullet-gym on MuJoCo: `joints` in pybullet-gym's order, the three root joints first."""
 
     joints: ClassVar[tuple[str, ...]]
+    faithful_backend = "pybullet"
     reset_noise: ClassVar[float] = 0.1
     """Half-width of the uniform reset of every joint position, the root's included (`walker_base.py:17`)."""
     max_obs_speed: ClassVar[float | None] = None

@@ -182,7 +182,7 @@ def test_two_variants_are_two_rows_a_rerun_skips_both_and_force_redoes_one(tmp_p
     assert "| Gaussian Process · episodes=3 |" in markdown and "| Gaussian Process · ours · episodes=3 |" in markdown
     assert "Gaussian Process · ours · episodes=3" in _table_text(db, "latex")
     assert [r["variant"] for r in json.loads(_table_text(db, "json"))["cells"]] == ["episodes=3", "ours · episodes=3"]
-    assert _table_text(db, "csv").count("\nquick,mujoco,pendulum,gp,") == 2
+    assert _table_text(db, "csv").count("\nquick,mujoco,mujoco,pendulum,gp,") == 2
     with ResultsStore(db, readonly=True) as store:
         cells = summarize(store)
     ax = plots.figure_curves(cells, "pendulum", [c.row for c in cells]).axes[0]
@@ -756,6 +756,7 @@ def test_cost_estimate_scales_with_the_work():
     assert 1.5 < five / one < 5  # seeds in lockstep share each call's fixed cost
     assert cost("pendulum", "gp", overrides={"model.gp_kernel": "per_output"}) > 2 * cost("pendulum", "gp")
     assert cost("half_cheetah", "concrete_dropout", seeds=range(5)) > 100 * 3600  # hundreds of core-hours on a CPU
+    assert cost("half_cheetah", "oracle", backend="pybullet") > 4 * cost("half_cheetah", "oracle")  # Bullet's rollouts
     quick = sum(cost(env, model, profile="quick", seeds=range(5)) for env in TASK_NAMES for model in MODEL_NAMES)
     assert quick < 3600, "the README's first command, the quick grid, must start without --yes"
     per_row = cost("pendulum", "concrete_dropout")

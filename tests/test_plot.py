@@ -86,6 +86,11 @@ def test_the_caption_names_a_row_with_fewer_seeds(figures):
     fig = plots.figure_curves(fewer, "reacher", ROWS)
     assert fig.axes[0].get_legend().get_title().get_text() == (
         "mean of 3 seeds, band ± 1 standard error (Gaussian Process: 1 seed)")
+    # over several tasks (Figure 1), the task is named too
+    one_task = [dataclasses.replace(c, returns=c.returns[:1]) if (c.model, c.env) == ("gp", "reacher") else c
+                for c in cells]
+    assert plots.figure1_caption(one_task, list(ENVS)) == (
+        "mean of 3 seeds, band ± 1 standard error (Gaussian Process on Reacher: 1 seed); episode 0 is random")
 
 
 def test_colours_are_the_same_on_every_figure(figures):

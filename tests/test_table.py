@@ -223,6 +223,35 @@ def test_runs_of_other_seeds_pool_and_a_rerun_seed_supersedes(tmp_path):
     assert "| Gaussian Process | 12 s in 2 runs |" in text and "| Gaussian Process · gp_mode=fitted | 6 s |" in text
 
 
+def test_faithful_takes_each_task_on_the_engine_of_the_environment_it_rebuilds(tmp_path, capsys):
+    """The paper's walkers on PyBullet and every other task on MuJoCo, as one group: the walkers' MuJoCo runs and
+    the pendulum's PyBullet runs are left out."""
+    from mbrl_mujoco.config import config_to_dict
+    from mbrl_mujoco.profiles import resolve_config
+
+    path = tmp_path / "engines.db"
+    with ResultsStore(path) as store:
+        for env, backend, offset in [("pendulum", "mujoco", 0), ("pendulum", "pybullet", 50), ("hopper", "mujoco", 70),
+                                     ("hopper", "pybullet", 90)]:
+            config = resolve_config(env, "det_nn", profile="paper", seeds=[0], backend=backend, device="cpu")
+            run = store.start_run(cell={"env": env, "model": "det_nn", "backend": backend, "profile": "paper"},
+                                  config=config_to_dict(config), seeds=[0])
+            for e in range(2):
+                store.add_episode(run, [0], EpisodeEvent(e, np.array([offset + e], float)), wall_s=1.0)
+            store.finish_run(run)
+    with ResultsStore(path, readonly=True) as store:
+        cells = summarize(store, backend="faithful")
+    assert [(c.env, c.backend, c.engine, c.mean) for c in cells] == [("pendulum", "faithful", "mujoco", 0.5),
+                                                                    ("hopper", "faithful", "pybullet", 90.5)]
+    text = table(path, "markdown", "--backend", "faithful", "--section", "returns")
+    assert "Returns (profile paper, backend faithful)" in text
+    assert "mujoco for Pendulum; pybullet for Hopper" in text and "| **0.50 ± 0.50** | **90.50 ± 0.50** |" in text
+    records = json.loads(table(path, "json", "--backend", "faithful"))["cells"]
+    assert [(r["task"], r["backend"], r["engine"]) for r in records] == [("pendulum", "faithful", "mujoco"),
+                                                                       ("hopper", "faithful", "pybullet")]
+    assert {r["engine"] for r in json.loads(table(path, "json", "--backend", "pybullet"))["cells"]} == {"pybullet"}
+
+
 def test_filters_and_empty_store(store_path, tmp_path, capsys):
     assert cli_main(["table", "--results", str(store_path), "--profile", "paper"]) == 2
     err = capsys.readouterr().err
@@ -383,8 +412,8 @@ def test_a_section_alone_in_markdown_and_latex(store_path, fmt):
 
 def test_a_section_alone_in_csv_keeps_the_key_and_the_sections_columns(store_path):
     rows = list(csv.DictReader(io.StringIO(table(store_path, "csv", "--section", "returns"))))
-    assert list(rows[0]) == ["profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds",
-                             "episodes", "count", "mean", "se", "best"]
+    assert list(rows[0]) == ["profile", "backend", "engine", "task", "model", "variant", "run_ids", "config_hash",
+                             "seeds", "episodes", "count", "mean", "se", "best"]
     det_nn = next(r for r in rows if (r["task"], r["model"]) == ("pendulum", "det_nn"))
     assert float(det_nn["mean"]) == pytest.approx(hand_mean_se(KNOWN[("pendulum", "det_nn")])[0])
     aggregate = list(csv.DictReader(io.StringIO(table(store_path, "csv", "--section", "aggregate"))))
@@ -392,7 +421,7 @@ def test_a_section_alone_in_csv_keeps_the_key_and_the_sections_columns(store_pat
     assert all(k in _KEYS or k.startswith("aggregate_") for k in aggregate[0])
 
 
-_KEYS = ("profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
+_KEYS = ("profile", "backend", "engine", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
 
 
 def test_a_section_alone_in_json(store_path):

@@ -122,7 +122,9 @@ def _caption_seeds(cells: Sequence[CellSummary]) -> str:
     counts = [c.n_seeds for c in cells]
     usual = max(set(counts), key=counts.count)
     text = f"mean of {usual} seed{'s' if usual != 1 else ''}" + (", band ± 1 standard error" if max(counts) > 1 else "")
-    others = {row_label(c.row): c.n_seeds for c in cells if c.n_seeds != usual}
+    several = len({c.env for c in cells}) > 1
+    others = {row_label(c.row) + (f" on {task_label(c.env)}" if several else ""): c.n_seeds
+              for c in cells if c.n_seeds != usual}
     if others:
         text += " (" + ", ".join(f"{label}: {n} seed{'s' if n != 1 else ''}" for label, n in others.items()) + ")"
     return text

@@ -40,7 +40,7 @@ SECTIONS = {
 }
 """`table --section NAME`: the parts of the output, in the order printed (name → what it holds)."""
 
-_KEY_COLUMNS = ("profile", "backend", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
+_KEY_COLUMNS = ("profile", "backend", "engine", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
 """The CSV and JSON columns that say which cell a record is, kept in every section."""
 _SECTION_COLUMNS = {
     "returns": ("mean", "se", "best"),
@@ -201,6 +201,19 @@ def group_cells(cells: Sequence[CellSummary]) -> dict[tuple[str, str], list[Cell
     return groups
 
 
+def engines_note(cells: Sequence[CellSummary]) -> str:
+    """For a group of cells selected by their faithful engine (`statistics.FAITHFUL`), which engine ran which
+    tasks ('; each task on ...'); '' for a group of one backend."""
+    by_engine: dict[str, list[str]] = {}
+    for cell in cells:
+        if cell.engine and task_label(cell.env) not in by_engine.setdefault(cell.engine, []):
+            by_engine[cell.engine].append(task_label(cell.env))
+    if not by_engine:
+        return ""
+    return "; each task on the engine of the environment it rebuilds: " + "; ".join(
+        f"{engine} for {', '.join(tasks)}" for engine, tasks in by_engine.items())
+
+
 def best_models(cells: Sequence[CellSummary]) -> set[tuple[Row, str]]:
     """(row, env) of the highest mean return per task among the learnt models' rows (ties all count as best)."""
     best: set[tuple[Row, str]] = set()
@@ -252,7 +265,8 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
     fraction = round(SAMPLE_EFFICIENCY_FRACTION * 100)
     tables = [
         table("returns", "Returns", f"{STATISTIC}; the oracle is an upper bound, not bolded. Episodes × seeds: "
-              + ", ".join(f"{task_label(e)} {c.n_episodes}×{c.n_seeds}" for e, c in first.items()),
+              + ", ".join(f"{task_label(e)} {c.n_episodes}×{c.n_seeds}" for e, c in first.items())
+              + engines_note(cells),
               lambda c: _mean_se(c, cells), best),
         table("seeds", "Over seeds", "standard error of the per-seed mean returns, std(ddof=1)/sqrt(seeds), and a 95 % "
               "percentile bootstrap interval of their mean (scipy.stats.bootstrap, 10000 resamples)",
@@ -511,7 +525,7 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
     return [
         Table(title=f"Returns beside the paper's Table 1 ({where})",
               note=f"{STATISTIC}; the paper's column is its Table 1 (PyBullet tasks, Gym's pendulum), its best "
-                   "model in bold", rows=[(m, "") for m in models], envs=columns, cells=returns),
+                   f"model in bold{engines_note(cells)}", rows=[(m, "") for m in models], envs=columns, cells=returns),
         Table(title=f"Ranking of the five models ({where})",
               note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models of the "
                    "variant have run on all the task's seeds",
@@ -668,7 +682,7 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
         for c in group:
             reference = _reference_wall(walls, c)
             record = {
-                "profile": c.profile, "backend": c.backend, "task": c.env, "model": c.model, "variant": c.variant,
+                "profile": c.profile, "backend": c.backend, "engine": c.engine or c.backend, "task": c.env, "model": c.model, "variant": c.variant,
                 "run_ids": list(c.run_ids),
                 "config_hash": c.config_hash, "seeds": c.n_seeds, "episodes": c.n_episodes, "count": c.count,
                 "mean": c.mean, "se": c.se, "best": (c.row, c.env) in best,
