@@ -102,7 +102,7 @@ def table(folder: str, profile: str, *extra: str) -> str:
     return out.getvalue()
 
 
-TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum", "--profile", "paper",
+TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum,reacher", "--profile", "paper",
          "--models", "det_nn,det_ensemble,concrete_dropout,anchored_ensemble,gp",
          "--results", str(RESULTS / "paper" / "results.db")]
 """The trust test of the paper profile against its closed loop. Fitting it is `TRUST --data DIR --threads 1

@@ -107,6 +107,11 @@ def test_the_command_reports_each_task_and_their_agreement_with_a_store(data, tm
                 run = s.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
                 s.add_episode(run, [0, 1], EpisodeEvent(0, np.array([mean, mean])), wall_s=1.0)
                 s.finish_run(run)
+        # a run on the other engine, which the trust test (on MuJoCo) is not set against
+        cell = {"env": "pendulum", "model": "det_nn", "backend": "pybullet", "profile": "quick"}
+        run = s.start_run(cell=cell, config={**cell, "seeds": [0, 1]}, seeds=[0, 1])
+        s.add_episode(run, [0, 1], EpisodeEvent(0, np.array([-1.0, -1.0])), wall_s=1.0)
+        s.finish_run(run)
     argv = ["trust", "--envs", "pendulum,reacher", "--models", "det_nn,gp", "--seeds", "0,1", "--data", str(folder),
             *(x for k, v in TINY.items() for x in ("--set", f"{k}={v}")), "--results", str(store)]
     assert cli_main(argv) == 0

@@ -40,7 +40,8 @@ SECTIONS = {
 }
 """`table --section NAME`: the parts of the output, in the order printed (name → what it holds)."""
 
-_KEY_COLUMNS = ("profile", "backend", "engine", "task", "model", "variant", "run_ids", "config_hash", "seeds", "episodes", "count")
+_KEY_COLUMNS = ("profile", "backend", "engine", "task", "model", "variant", "run_ids", "config_hash", "seeds",
+                "episodes", "count")
 """The CSV and JSON columns that say which cell a record is, kept in every section."""
 _SECTION_COLUMNS = {
     "returns": ("mean", "se", "best"),
@@ -682,7 +683,8 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
         for c in group:
             reference = _reference_wall(walls, c)
             record = {
-                "profile": c.profile, "backend": c.backend, "engine": c.engine or c.backend, "task": c.env, "model": c.model, "variant": c.variant,
+                "profile": c.profile, "backend": c.backend, "engine": c.engine or c.backend, "task": c.env,
+                "model": c.model, "variant": c.variant,
                 "run_ids": list(c.run_ids),
                 "config_hash": c.config_hash, "seeds": c.n_seeds, "episodes": c.n_episodes, "count": c.count,
                 "mean": c.mean, "se": c.se, "best": (c.row, c.env) in best,

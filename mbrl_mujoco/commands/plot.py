@@ -23,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", default=None, help="only this task (default: every task in the store)")
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the figures (created if missing)")
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all)")
-    parser.add_argument("--backend", default="all", help="only runs of this backend, or 'faithful': each task's runs on the engine of the "
+    parser.add_argument("--backend", default="all",
+                        help="only runs of this backend, or 'faithful': each task's runs on the engine of the "
                              "environment it rebuilds, the paper's walkers on pybullet and the rest on mujoco "
                              "(default: all)")
     parser.add_argument("--format", default="png", metavar="FORMATS",

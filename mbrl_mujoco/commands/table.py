@@ -22,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "first): " + "; ".join(f"{name}: {what}" for name, what in SECTIONS.items())
                              .replace("%", "%%"))  # argparse formats help with %
     parser.add_argument("--profile", default="all", help="only runs of this profile (default: all, one section each)")
-    parser.add_argument("--backend", default="all", help="only runs of this backend, or 'faithful': each task's runs on the engine of the "
+    parser.add_argument("--backend", default="all",
+                        help="only runs of this backend, or 'faithful': each task's runs on the engine of the "
                              "environment it rebuilds, the paper's walkers on pybullet and the rest on mujoco "
                              "(default: all, one section each)")
     parser.add_argument("--against-paper", action="store_true",

@@ -158,13 +158,15 @@ def _model_scores(saved: dict):
 
 
 def closed_loop_returns(store, env: str, profile: str, models) -> dict[str, np.ndarray]:
-    """Each model's return per seed on `env` in `store` (its profile's own configuration; the mean over the
-    episodes, whose mean over seeds is the paper's statistic), for the models that ran."""
+    """Each model's return per seed on `env` in `store` (its profile's own configuration, on MuJoCo, the engine the
+    trust test fits on; the mean over the episodes, whose mean over seeds is the paper's statistic), for the models
+    that ran."""
     from mbrl_mujoco.statistics import summarize
 
-    cells = [c for c in summarize(store, profile=profile) if c.env == env and not c.variant and c.model in models]
+    cells = [c for c in summarize(store, profile=profile, backend="mujoco")
+             if c.env == env and not c.variant and c.model in models]
     if not cells:
-        raise ValueError(f"{store.path} has no finished {profile} run of {env} for {', '.join(models)}")
+        raise ValueError(f"{store.path} has no finished {profile} run of {env} on mujoco for {', '.join(models)}")
     return {c.model: c.returns.mean(axis=1) for c in cells}
 
 
