@@ -1,4 +1,4 @@
-"""The campaign scripts under results/ (run_faithful.sh, run_ablations.sh, planners/run.sh) against a fake
+"""The campaign scripts under results/ (run_faithful.sh, run_walkers.sh, run_ablations.sh, planners/run.sh) against a fake
 `mbrl-mujoco` that logs its arguments: each script runs the benches it says, and `results/campaign.sh` commits a
 store after a bench that ran a cell, and only then, with the removal of a committed checkpoint."""
 
@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SCRIPTS = ["results/paper/run_faithful.sh", "results/paper/run_ablations.sh", "results/planners/run.sh"]
+SCRIPTS = ["results/paper/run_faithful.sh", "results/paper/run_walkers.sh", "results/paper/run_ablations.sh",
+           "results/planners/run.sh"]
 
 FAKE_MBRL = """#!/usr/bin/env bash
 # A bench that logs its arguments, appends to its store and says it ran a cell when $RAN is 1.
@@ -75,6 +76,23 @@ def test_run_faithful_runs_every_cell_a_bench_at_a_time_and_commits_each(checkou
     # The first commit after the checkpoint's bench removed it takes its removal along.
     first = git(checkout, "log", "--reverse", "--format=%H").splitlines()[1]
     assert "results/paper/results.db.checkpoints/cell.pkl" in git(checkout, "show", "--stat", "--format=", first)
+
+
+def test_run_walkers_runs_the_walkers_on_pybullet_the_oracle_before_the_ensembles_and_no_concrete_dropout(
+        checkout: Path):
+    calls = run_script(checkout, "results/paper/run_walkers.sh")
+    cells = [(c.split("--envs ")[1].split()[0], c.split("--models ")[1].split()[0], c.split("--seeds ")[1])
+             for c in calls]
+    walkers = ("hopper", "half_cheetah")
+    per_seed = lambda model: [(env, model, str(s)) for env in walkers for s in range(5)]  # noqa: E731
+    together = lambda model: [(env, model, "0,1,2,3,4") for env in walkers]  # noqa: E731
+    oracle = [(env, "oracle", "0,1,2,3,4 --episodes 11") for env in walkers]
+    assert cells == (per_seed("det_nn") + per_seed("gp") + oracle + together("det_ensemble")
+                     + together("anchored_ensemble") + together("prob_ensemble"))
+    assert all("--profile paper --backend pybullet" in c for c in calls)
+    assert git(checkout, "log", "--format=%s").splitlines()[0] == (
+        "results/paper: half_cheetah/prob_ensemble seeds 0,1,2,3,4 (faithful, pybullet)")
+    assert [c for c in run_script(checkout, "results/paper/run_walkers.sh", "half_cheetah") if "hopper" in c] == []
 
 
 def test_a_bench_that_ran_nothing_commits_nothing(checkout: Path):
