@@ -160,8 +160,9 @@ def blocks() -> dict[str, list[str]]:
             "", *table_rows((RESULTS / "planners" / "table_paper.md").read_text(), "Returns"), ""],
         "paper tables": [
             *table_rows(comparison, "Returns beside the paper's Table 1"), "",
-            ("Ranks by mean return (1 = best), ours / the paper's; ours appear once all five models of a variant have "
-             "run on a task:"), "",
+            ("Ranks by mean return (1 = best), ours / the paper's; on a task where only some of the five have run "
+             "(the walkers,"), ("where concrete dropout is GPU work), among those, the paper's re-counted among the "
+             "same (of N):"), "",
             *table_rows(comparison, "Ranking of the five models"), "",
             ("Compute time of each cell (wall-clock on one core, its five seeds together, or the sum of its runs "
              "where marked)"), "and its ratio to det_nn on the task (of the same variant where it ran):", "",

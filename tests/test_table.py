@@ -300,7 +300,10 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
     assert rows["Deterministic NN"][:2] == [f"{mean:.2f} ± {se:.2f}", "-424.68 ± 25.76"]
     assert rows["Concrete Dropout NN"][:2] == ["—", "**-315.40 ± 18.70**"]  # not run here; the paper's best
     assert rows["Oracle (simulator)"][1] == "—"
-    assert "| Deterministic NN | — / 5 | — / 5 |" in text  # ranks need all five models on the task
+    # ranks among the two models that ran, the paper's re-counted among them: the ensemble leads on the pendulum
+    # (ours and the paper's), the NN on our reacher but not on the paper's (−35.22 against −34.05)
+    assert "| Deterministic NN | 2 / 2 (of 2) | 1 / 2 (of 2) |" in text
+    assert "| Concrete Dropout NN | — | — |" in text
 
     def five_models(path, gp_seeds):
         means = {"det_nn": -30.0, "det_ensemble": -20.0, "concrete_dropout": -40.0, "anchored_ensemble": -10.0,
@@ -316,10 +319,21 @@ def test_against_paper_puts_the_papers_table1_beside_ours_and_ranks_both(store_p
                 store.finish_run(run)
         return table(path, "markdown", "--against-paper")
 
-    # the GP's seeds run separately and one is still missing: flagged, and no ranks yet
+    # the GP's seeds run separately and one is still missing: flagged, and ranked once they are all in; the other
+    # four ranked among themselves (the paper's reacher among them: dropout, ensemble, anchored, NN)
     partial = five_models(tmp_path / "partial.db", [0])
     assert "| Gaussian Process | -26.00 ± 0.00 (1 of 2 seeds) | -31.80 ± 0.36 |" in partial
-    assert "| Anchored Ensembling | — / 4 |" in partial
+    for line in ["| Anchored Ensembling | 1 / 3 (of 4) |", "| Deterministic Ensemble | 2 / 2 (of 4) |",
+                 "| Deterministic NN | 3 / 4 (of 4) |", "| Concrete Dropout NN | 4 / 1 (of 4) |",
+                 "| Gaussian Process | — |"]:
+        assert line in partial.split("### Ranking")[1]
+    one = tmp_path / "one.db"
+    with ResultsStore(one) as store:  # one model alone: nothing to rank it against, the paper's rank beside
+        cell = {"env": "reacher", "model": "gp", "backend": "mujoco", "profile": "paper"}
+        run = store.start_run(cell=cell, config={**cell, "seeds": [0]}, seeds=[0])
+        store.add_episode(run, [0], EpisodeEvent(0, np.array([-5.0])), wall_s=1.0)
+        store.finish_run(run)
+    assert "| Gaussian Process | — / 2 |" in table(one, "markdown", "--against-paper")
     full = tmp_path / "full.db"
     returns, ranks = five_models(full, [0, 1]).split("### Ranking")
     assert "| Probabilistic Ensemble (PETS) | -15.00 ± 0.58 | — |" in returns  # the paper has no such model

@@ -514,10 +514,8 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
                 returns[((model, ""), column)] = (_mean_se(c, cells), (c.row, env) in best) if c else ("—", False)
             learnt = {m: ours[(m, env, variant)].mean for m in paper
                       if (m, env, variant) in ours and ours[(m, env, variant)].n_seeds == full}
-            paper_ranks = {m: _rank({k: v[0] for k, v in paper.items()}, m) for m in paper}
             for model in paper:
-                rank_ours = _rank(learnt, model) if len(learnt) == len(paper) else "—"
-                ranks[((model, ""), column)] = (f"{rank_ours} / {paper_ranks[model]}", False)
+                ranks[((model, ""), column)] = (_ranks(learnt, {k: v[0] for k, v in paper.items()}, model), False)
         column = f"{task_label(env)}, paper"
         columns.append(column)
         for model, (mean, se) in paper.items():
@@ -528,8 +526,9 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
               note=f"{STATISTIC}; the paper's column is its Table 1 (PyBullet tasks, Gym's pendulum), its best "
                    f"model in bold{engines_note(cells)}", rows=[(m, "") for m in models], envs=columns, cells=returns),
         Table(title=f"Ranking of the five models ({where})",
-              note="rank by mean return, 1 = best: ours / the paper's; ours is — until all five models of the "
-                   "variant have run on all the task's seeds",
+              note="rank by mean return, 1 = best: ours / the paper's; where only some of the five models of the "
+                   "variant have run on all the task's seeds (at least two), ranks among those, the paper's "
+                   "re-counted among the same (of N); — for a model not ranked",
               rows=[(m, "") for m in PAPER_MODELS], envs=rank_columns, cells=ranks),
     ]
 
@@ -540,6 +539,18 @@ def _mean_se(cell: CellSummary, cells: Sequence[CellSummary]) -> str:
     text = f"{_num(cell.mean)} ± {_num(cell.se)}"
     full = max(c.n_seeds for c in cells if c.env == cell.env)
     return text if cell.n_seeds == full else f"{text} ({cell.n_seeds} of {full} seeds)"
+
+
+def _ranks(ours: dict[str, float], paper: dict[str, float], model: str) -> str:
+    """'ours / the paper's' rank of `model` among the models of `ours` (those that ran), the paper's among the
+    same models: '(of N)' where they are not all of the paper's; — where `model` did not run, or fewer than two
+    did (with the paper's rank among all its models while none is ours)."""
+    if len(ours) < 2:
+        return f"— / {_rank(paper, model)}"
+    if model not in ours:
+        return "—"
+    among = {m: paper[m] for m in ours}
+    return f"{_rank(ours, model)} / {_rank(among, model)}" + ("" if len(ours) == len(paper) else f" (of {len(ours)})")
 
 
 def _rank(means: dict[str, float], model: str) -> int:
