@@ -543,8 +543,8 @@ def _mean_se(cell: CellSummary, cells: Sequence[CellSummary]) -> str:
 
 def _ranks(ours: dict[str, float], paper: dict[str, float], model: str) -> str:
     """'ours / the paper's' rank of `model` among the models of `ours` (those that ran), the paper's among the
-    same models: '(of N)' where they are not all of the paper's; — where `model` did not run, or fewer than two
-    did (with the paper's rank among all its models while none is ours)."""
+    same models, '(of N)' where they are not all of the paper's; — where `model` did not run; while fewer than two
+    ran, '— / ' its rank among all the paper's models."""
     if len(ours) < 2:
         return f"— / {_rank(paper, model)}"
     if model not in ours:
