@@ -76,30 +76,34 @@ def walker_campaign(cells: list[dict]) -> list[str]:
         for env in WALKERS:
             config = resolve_config(env, model, profile="paper", backend="pybullet", seeds=tuple(range(WALKER_SEEDS)),
                                     episodes=WALKER_ORACLE_EPISODES if model == "oracle" else None, device="cpu")
-            hours = cost_estimate(config) / 3600 * (1 - done.get((env, model), 0) / WALKER_SEEDS)
+            seeds = done.get((env, model))
+            hours = cost_estimate(config) / 3600 * (1 - (seeds or 0) / WALKER_SEEDS)
             if model == "concrete_dropout":
                 gpu += hours
                 row.append(f"GPU work: {hours:.0f} core-hours on this CPU")
-            elif (env, model) in done:
-                left += hours
-                seeds = done[(env, model)]
-                row.append("done" if seeds == WALKER_SEEDS else f"{seeds} of {WALKER_SEEDS} seeds, {hours:.1f} left")
-            else:
-                left += hours
-                row.append(f"to run, {hours:.1f}")
+                continue
+            left += hours
+            row.append(f"to run, {hours:.1f}" if seeds is None else "done" if seeds == WALKER_SEEDS
+                       else f"{seeds} of {WALKER_SEEDS} seeds, {hours:.1f} left")
         lines.append(f"| {row_label((model, ''))} | " + " | ".join(row) + " |")
     return [*lines, "", f"Left to run on a CPU: about {left:.0f} core-hours (0.6 to 3 times the true time), besides "
             f"concrete dropout's {gpu:.0f}, which are GPU work.", ""]
 
 
-def table(folder: str, profile: str, *extra: str) -> str:
-    """What `mbrl-mujoco table --profile PROFILE --results results/FOLDER/results.db EXTRA…` prints."""
+def printed(argv: list[str], what: str) -> str:
+    """What `mbrl-mujoco ARGV…` prints; SystemExit naming `what` if it fails."""
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-        status = cli_main(["table", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), *extra])
+        status = cli_main(argv)
     if status != 0:
-        raise SystemExit(f"table of results/{folder} failed with status {status}")
+        raise SystemExit(f"{what} failed with status {status}")
     return out.getvalue()
+
+
+def table(folder: str, profile: str, *extra: str) -> str:
+    """What `mbrl-mujoco table --profile PROFILE --results results/FOLDER/results.db EXTRA…` prints."""
+    return printed(["table", "--profile", profile, "--results", str(RESULTS / folder / "results.db"), *extra],
+                   f"table of results/{folder}")
 
 
 TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum,reacher", "--profile", "paper",
@@ -112,18 +116,19 @@ TRUST = ["trust", "--envs", "pendulum,inverted_pendulum,inverted_double_pendulum
 
 def trust_report(fmt: str) -> str:
     """What `mbrl-mujoco trust` (`TRUST`) prints in `fmt` from the scores of results/paper/trust.json."""
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-        status = cli_main([*TRUST, "--scores", str(RESULTS / "paper" / "trust.json"), "--format", fmt])
-    if status != 0:
-        raise SystemExit(f"trust of results/paper/trust.json failed with status {status}")
-    return out.getvalue()
+    return printed([*TRUST, "--scores", str(RESULTS / "paper" / "trust.json"), "--format", fmt],
+                   "trust of results/paper/trust.json")
+
+
+def section(text: str, title: str) -> str:
+    """The part of the markdown `text` under the `###` heading that starts with `title`, up to the next."""
+    return text.split(f"### {title}")[1].split("\n### ")[0]
 
 
 def table_rows(text: str, title: str | None = None) -> list[str]:
     """The rows of every markdown table in `text`, or of the one whose heading starts with `title`."""
     if title is not None:
-        text = text.split(f"### {title}")[1].split("\n### ")[0]
+        text = section(text, title)
     return [line for line in text.splitlines() if line.startswith("| ")]
 
 
@@ -187,8 +192,7 @@ def rebuilt(page: str, generated: dict[str, list[str]] | None = None) -> str:
 
 def caption(text: str, title: str) -> str:
     """The italic caption line under the markdown table whose heading starts with `title`."""
-    part = text.split(f"### {title}")[1].split("\n### ")[0]
-    return next(line for line in part.splitlines() if line.startswith("_"))
+    return next(line for line in section(text, title).splitlines() if line.startswith("_"))
 
 
 def diagnostics_rows(table_md: str) -> list[str]:
