@@ -306,6 +306,13 @@ def resolve_config(
     return config
 
 
+def layer_widths(model: ModelConfig, obs_dim: int, act_dim: int) -> list[int]:
+    """The widths of a neural model's layers, its input's to its output's: a mean per state dimension, and a
+    log-variance beside it for the models that predict one (PETS's ensemble, concrete dropout)."""
+    heads = 2 if model.name in ("prob_ensemble", "concrete_dropout") else 1
+    return [obs_dim + act_dim, *model.hidden, heads * obs_dim]
+
+
 def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, int]:
     """Bytes the largest tensors of a cell will take, by the setting that sizes each:
     - the planner's sequences and their predicted states (S × N × H × (obs + act));
@@ -328,8 +335,7 @@ def memory_estimate(config: RunConfig, obs_dim: int, act_dim: int) -> dict[str, 
         passes = cls.passes(model)
         estimate["model.hidden × planner.n_sequences"] = 4 * s * n * passes * max(model.hidden) * item
         candidates += 4 * s * config.planner.n_explore_candidates * passes * max(model.hidden) * item
-        heads = 2 if model.name in ("prob_ensemble", "concrete_dropout") else 1
-        widths = [obs_dim + act_dim, *model.hidden, heads * obs_dim]
+        widths = layer_widths(model, obs_dim, act_dim)
         members = model.members if issubclass(cls, _Ensemble) else 1
         parameters = s * members * sum(a * b + b for a, b in zip(widths, widths[1:]))
         copies = 6 if model.name == "anchored_ensemble" else 5
@@ -369,6 +375,26 @@ PYBULLET_SIM_FACTOR = 7.0
 a control step and seed against 0.17 and 0.22 s (benchmarks/walkers_world.py)."""
 
 
+def _buffer_rows(config: RunConfig, start: int) -> tuple[list[int], int]:
+    """The buffer's rows before each planned episode of `config` from `start` on, and the steps of an episode."""
+    steps = config.episode_steps or get_task(config.env, **config.task_options).horizon
+    return [min(config.buffer_size, k * steps) for k in range(max(start, 1), config.episodes)], steps
+
+
+def neural_flops(config: RunConfig, *, start: int = 0) -> tuple[float, float]:
+    """The dense layers' floating-point operations of a neural model's cell `config` (from episode `start` on): its
+    planning's forward passes, every head's (an upper bound: the planner's mean-only calls skip concrete dropout's
+    log-variance head, under 1 % of its products at the paper's sizes), and its training's at max_epochs (a forward,
+    a backward and the weights' gradients: three forward passes a row and member)."""
+    task = get_task(config.env, **config.task_options)
+    model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
+    widths = layer_widths(model, task.obs_dim, task.act_dim)
+    row_flops = 2 * sum(a * b for a, b in zip(widths, widths[1:]))
+    rows, steps = _buffer_rows(config, start)
+    planning = len(rows) * steps * h * s * n * model_class(model.name).passes(model) * row_flops
+    return planning, sum(model.train.max_epochs * s * model.members * 3 * row_flops * b for b in rows)
+
+
 def cost_estimate(config: RunConfig, *, start: int = 0) -> float:
     """Core-seconds the cell `config` will take on one core (0.6 to 3 times the time nearly every cell of the
     committed stores took): its planning (H model calls a step, times the planner's rounds, on every step of every
@@ -377,22 +403,16 @@ def cost_estimate(config: RunConfig, *, start: int = 0) -> float:
     checkpoint holding `start` episodes."""
     task = get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
-    steps = config.episode_steps or task.horizon
-    # the buffer before each planned episode left to run
-    rows = [min(config.buffer_size, k * steps) for k in range(max(start, 1), config.episodes)]
+    rows, steps = _buffer_rows(config, start)
     planned = len(rows) * steps
     fixed = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # per model call
     cls = model_class(model.name)
     if issubclass(cls, NeuralModel):
-        passes = cls.passes(model)
-        widths = [task.obs_dim + task.act_dim, *model.hidden, 2 * task.obs_dim]
-        row_flops = 2 * sum(a * b for a, b in zip(widths, widths[1:]))
-        draws = cls.draws_per_pass(model, widths[0])
-        per_row = row_flops * FLOP_S + sum(model.hidden) * UNIT_S + draws * MASK_S
-        members = s * model.members
-        train = sum(model.train.max_epochs * (members * 3 * row_flops * b * TRAIN_FLOP_S + b / model.train.batch_size
-                                              * BATCH_S) for b in rows)
-        return fixed + planned * h * s * n * passes * per_row + train
+        planning, training = neural_flops(config, start=start)
+        beyond = sum(model.hidden) * UNIT_S + cls.draws_per_pass(model, task.obs_dim + task.act_dim) * MASK_S
+        batches = sum(model.train.max_epochs * b / model.train.batch_size for b in rows)
+        return (fixed + planning * FLOP_S + planned * h * s * n * cls.passes(model) * beyond
+                + training * TRAIN_FLOP_S + batches * BATCH_S)
     if model.name == "gp":
         kernels = 1 if model.gp_kernel == "shared" else task.obs_dim
         return fixed + sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
@@ -420,8 +440,6 @@ def _check_memory(config: RunConfig, obs_dim: int, act_dim: int) -> None:
         raise ValueError(f"{config.env}/{config.model.name} would need at least {sum(estimate.values()) / 2**30:.1f} "
                          f"GiB, more than this machine's {ram / 2**30:.1f} GiB; most of it ({need / 2**30:.1f} GiB) "
                          f"from {key}: lower it (or run fewer seeds at a time, --seeds)")
-
-
 
 
 def flat_settings(config: RunConfig) -> dict[str, Any]:

@@ -41,7 +41,7 @@ PAGES = {  # the pages that quote the published tables, and the generated blocks
     "README.md": ("headline",),
     "docs/results-quick.md": ("quick returns", "quick aggregate", "quick improvement"),
     "docs/planners.md": ("planners quick", "planners paper"),
-    "docs/results-paper.md": ("paper tables", "paper aggregate", "walker campaign"),
+    "docs/results-paper.md": ("paper tables", "paper aggregate", "walker campaign", "gpu estimate"),
     "docs/trust.md": ("paper trust", "paper diagnostics"),
 }
 
@@ -59,6 +59,30 @@ WALKER_SEEDS = 5
 WALKER_ORACLE_EPISODES = 11
 """The walkers' campaign (results/paper/run_walkers.sh): 5 seeds of every model on the pybullet backend, the
 oracle's 10 planned episodes a seed (it does not learn), and concrete dropout left to a GPU (benchmarks/gpu.sh)."""
+
+
+GPU_FP32_TFLOPS = {"V100": 15.7, "A100": 19.5, "L4": 30.3, "H100 SXM": 66.9, "RTX 4090": 82.6, "L40S": 91.6}
+"""Each GPU class's peak float32 rate in TFLOP/s, from its vendor's data sheet: the CUDA cores', since PyTorch's
+float32 products do not use the tensor cores (TF32) unless told to, and this project does not tell them."""
+GPU_SHARE = 0.5
+"""The share of that peak the concrete-dropout estimate assumes, until benchmarks/gpu.sh measures a cell."""
+
+
+def gpu_estimate() -> list[str]:
+    """A row per GPU class, a column per walker: the hours of concrete dropout's cell on one such GPU, from its
+    dense layers' FLOPs (`profiles.neural_flops`) at `GPU_SHARE` of the class's peak float32 rate."""
+    from mbrl_mujoco.profiles import neural_flops, resolve_config
+    from mbrl_mujoco.viz.tables import task_label
+
+    flops = [sum(neural_flops(resolve_config(env, "concrete_dropout", profile="paper", backend="pybullet",
+                                             seeds=tuple(range(WALKER_SEEDS)), device="cpu"))) for env in WALKERS]
+    lines = ["| GPU (peak float32) | " + " | ".join(task_label(env) for env in WALKERS) + " |",
+             "| --- |" + " --- |" * len(WALKERS)]
+    for gpu, tflops in GPU_FP32_TFLOPS.items():
+        hours = [f / (GPU_SHARE * tflops * 1e12) / 3600 for f in flops]
+        lines.append(f"| {gpu} ({tflops} TFLOP/s) | " + " | ".join(f"{h:.1f} h" for h in hours) + " |")
+    return [*lines, "", "Their FLOPs, planning and training: "
+            + ", ".join(f"{task_label(env)} {f / 1e15:.0f} PFLOP" for env, f in zip(WALKERS, flops)) + ".", ""]
 
 
 def walker_campaign(cells: list[dict]) -> list[str]:
@@ -176,6 +200,7 @@ def blocks() -> dict[str, list[str]]:
             *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), ""],
         "paper diagnostics": diagnostics_rows(paper_table),
         "walker campaign": walker_campaign(json.loads((paper / "table.json").read_text())["cells"]),
+        "gpu estimate": gpu_estimate(),
         "paper trust": [*table_rows((paper / "trust.md").read_text().split("\n## Across ")[1]), ""],
     }
 

@@ -765,6 +765,32 @@ def test_cost_estimate_scales_with_the_work():
     assert cost("pendulum", "det_nn", overrides={"planner.name": "cem"}) > 1.5 * cost("pendulum", "det_nn")
 
 
+@pytest.mark.parametrize("model", ["det_nn", "det_ensemble", "concrete_dropout", "prob_ensemble"])
+def test_neural_flops_of_a_model_call_are_what_torch_counts(model):
+    """`neural_flops`'s planning, per model call, against torch's own count of one prediction of N sequences for
+    S = 2 seeds, from a model built and fitted as the loop does (with its variances: the upper bound it counts)."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from mbrl_mujoco.models import model_class
+    from mbrl_mujoco.profiles import neural_flops, resolve_config
+    from mbrl_mujoco.tasks import get_task
+
+    config = resolve_config("pendulum", model, profile="quick", device="cpu", seeds=(0, 1), episodes=3)
+    task = get_task("pendulum")
+    d, a = task.obs_dim, task.act_dim
+    net = model_class(model).for_task(task, config=config.model, capacity=config.buffer_size,
+                                      generators=[torch.Generator().manual_seed(s) for s in config.seeds])
+    g = torch.Generator().manual_seed(0)
+    net.fit(torch.randn(2, 64, d + a, generator=g), torch.randn(2, 64, d, generator=g))
+    with FlopCounterMode(display=False) as counter:
+        net.predict(torch.zeros(2, config.planner.n_sequences, d + a))
+    calls = (config.episodes - 1) * task.horizon * config.planner.horizon
+    planning, training = neural_flops(config)
+    assert planning / calls == counter.get_total_flops()
+    assert neural_flops(config, start=2)[0] == planning / 2 and 0 < neural_flops(config, start=2)[1] < training
+
+
 def test_the_cost_estimate_is_near_the_time_the_committed_cells_took():
     from mbrl_mujoco.config import config_from_dict
     from mbrl_mujoco.profiles import cost_estimate
