@@ -223,6 +223,29 @@ def test_runs_of_other_seeds_pool_and_a_rerun_seed_supersedes(tmp_path):
     assert "| Gaussian Process | 12 s in 2 runs |" in text and "| Gaussian Process · gp_mode=fitted | 6 s |" in text
 
 
+def test_compute_is_relative_per_seed_and_episode_where_the_counts_differ_from_det_nns(tmp_path):
+    """A cell with fewer seeds than det_nn (one still running them) or fewer episodes (the walkers' oracle) is set
+    against det_nn's time per seed and episode, and says so; one with the same counts, against its whole time."""
+    path = tmp_path / "compute.db"
+    with ResultsStore(path) as store:
+        for model, seeds, episodes, wall in (("det_nn", [0, 1, 2], 4, 2.0), ("det_ensemble", [0, 1, 2], 4, 5.0),
+                                             ("gp", [0], 4, 3.0), ("oracle", [0, 1, 2], 2, 1.0)):
+            cell = {"env": "pendulum", "model": model, "backend": "mujoco", "profile": "quick"}
+            run = store.start_run(cell=cell, config={**cell, "seeds": seeds}, seeds=seeds)
+            for e in range(episodes):
+                store.add_episode(run, seeds, EpisodeEvent(e, np.full(len(seeds), -1.0)), wall_s=wall)
+            store.finish_run(run)
+    compute = table(path, "markdown").split("### Compute time")[1].split("###")[0]
+    # det_nn: 8 s for 3 seeds × 4 episodes, 0.667 s each; the GP 3 s a seed-episode, the oracle 2 s / 6
+    assert "| Deterministic Ensemble | 20 s (2.5×) |" in compute
+    assert "| Gaussian Process | 12 s (4.5× a seed-episode) |" in compute
+    assert "| Oracle (simulator) | 2 s (0.5× a seed-episode) |" in compute
+    cells = {c["model"]: c for c in json.loads(table(path, "json"))["cells"]}
+    assert cells["gp"]["wall_rel_det_nn"] == pytest.approx(4.5) and cells["gp"]["wall_rel_per_seed_episode"]
+    assert cells["det_ensemble"]["wall_rel_det_nn"] == pytest.approx(2.5)
+    assert not cells["det_ensemble"]["wall_rel_per_seed_episode"]
+
+
 def test_faithful_takes_each_task_on_the_engine_of_the_environment_it_rebuilds(tmp_path, capsys):
     """The paper's walkers on PyBullet and every other task on MuJoCo, as one group: the walkers' MuJoCo runs and
     the pendulum's PyBullet runs are left out."""

@@ -48,7 +48,7 @@ _SECTION_COLUMNS = {
     "seeds": ("se_seed", "ci_low", "ci_high"),
     "sample-efficiency": ("episodes_to_threshold", "threshold_fraction", "random_return", "oracle_return"),
     "robustness": ("robustness",),
-    "compute": ("wall_s", "wall_rel_det_nn", "wall_per_episode_s"),
+    "compute": ("wall_s", "wall_rel_det_nn", "wall_rel_per_seed_episode", "wall_per_episode_s"),
     "time-split": ("time_",),
     "platform": ("platforms",),
     "diagnostics": ("diag_",),
@@ -234,14 +234,21 @@ def ordered_rows(cells: Sequence[CellSummary]) -> list[Row]:
     return [r for r in rows if r[0] not in REFERENCE_MODELS] + [r for r in rows if r[0] in REFERENCE_MODELS]
 
 
-def det_nn_walls(cells: Sequence[CellSummary]) -> dict[tuple[str, str], float]:
-    """(env, variant) → wall-clock of det_nn's cell: the reference of each compute ratio (det_nn of the same
-    variant label, else of the profile's own configuration; see `_reference_wall`)."""
-    return {(c.env, c.variant): c.wall for c in cells if c.model == "det_nn"}
+def det_nn_cells(cells: Sequence[CellSummary]) -> dict[tuple[str, str], CellSummary]:
+    """(env, variant) → det_nn's cell: the reference of each compute ratio (det_nn of the same variant label, else
+    of the profile's own configuration; see `wall_ratio`)."""
+    return {(c.env, c.variant): c for c in cells if c.model == "det_nn"}
 
 
-def _reference_wall(walls: dict[tuple[str, str], float], cell: CellSummary) -> float | None:
-    return walls.get((cell.env, cell.variant), walls.get((cell.env, "")))
+def wall_ratio(references: dict[tuple[str, str], CellSummary], cell: CellSummary) -> tuple[float | None, bool]:
+    """`cell`'s wall-clock over its det_nn reference's, and whether it is taken per seed and episode: so it is where
+    the two ran different numbers of them (a cell still running its seeds, the walkers' oracle's 11 episodes)."""
+    ref = references.get((cell.env, cell.variant), references.get((cell.env, "")))
+    if ref is None or not ref.wall:
+        return None, False
+    if (cell.n_seeds, cell.n_episodes) == (ref.n_seeds, ref.n_episodes):
+        return cell.wall / ref.wall, False
+    return cell.wall / (cell.n_seeds * cell.n_episodes) / (ref.wall / (ref.n_seeds * ref.n_episodes)), True
 
 
 def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
@@ -259,7 +266,7 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
         return Table(title=f"{title} ({where})", note=note, rows=rows, envs=envs,
                      cells={key: (text(c), key in (bold or ())) for key, c in by_key.items()}, section=section)
 
-    walls = det_nn_walls(cells)
+    references = det_nn_cells(cells)
     first: dict[str, CellSummary] = {}
     for c in cells:
         first.setdefault(c.env, c)
@@ -282,8 +289,8 @@ def build_tables(cells: Sequence[CellSummary]) -> list[Table]:
               "robust", lambda c: _num(c.robustness)),
         table("compute", "Compute time", "wall-clock of the whole cell (its seeds run together; the sum over its runs, marked "
               "'in N runs', where its seeds ran separately) and relative to det_nn on the same task (of the same "
-              "variant where it ran)",
-              lambda c: _wall(c.wall, _reference_wall(walls, c), len(c.run_ids))),
+              "variant where it ran; 'a seed-episode' where the two ran different numbers of seeds or episodes)",
+              lambda c: _wall(c.wall, *wall_ratio(references, c), len(c.run_ids))),
         table("time-split", "Time split", "seconds per episode spent " + " / ".join(TIME_PARTS),
               lambda c: " / ".join(_num(c.timing.get(k, math.nan) / c.n_episodes, sig=True) for k in TIME_PARTS)),
     ]
@@ -565,11 +572,11 @@ def _num(value: float, *, sig: bool = False) -> str:
     return f"{value:.2f}"
 
 
-def _wall(seconds: float, reference: float | None, runs: int = 1) -> str:
+def _wall(seconds: float, ratio: float | None, per_seed_episode: bool = False, runs: int = 1) -> str:
     text = _seconds(seconds)
-    if reference:
-        ratio = seconds / reference
-        text += f" ({ratio:.1f}×)" if ratio < 10 else f" ({ratio:.0f}×)"
+    if ratio is not None:
+        text += f" ({ratio:.1f}×" if ratio < 10 else f" ({ratio:.0f}×"
+        text += " a seed-episode)" if per_seed_episode else ")"
     return text + (f" in {runs} runs" if runs > 1 else "")
 
 
@@ -690,9 +697,9 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
     out = []
     for group in group_cells(cells).values():
         best = best_models(group)
-        walls = det_nn_walls(group)
+        references = det_nn_cells(group)
         for c in group:
-            reference = _reference_wall(walls, c)
+            ratio, per_seed_episode = wall_ratio(references, c)
             record = {
                 "profile": c.profile, "backend": c.backend, "engine": c.engine or c.backend, "task": c.env,
                 "model": c.model, "variant": c.variant,
@@ -702,7 +709,7 @@ def records(cells: Sequence[CellSummary]) -> list[dict]:
                 "se_seed": c.se_seed, "ci_low": c.ci_low, "ci_high": c.ci_high, "robustness": c.robustness,
                 "episodes_to_threshold": c.episodes_to_threshold, "threshold_fraction": SAMPLE_EFFICIENCY_FRACTION,
                 "random_return": c.random_return, "oracle_return": c.oracle_return,
-                "wall_s": c.wall, "wall_rel_det_nn": c.wall / reference if reference else None,
+                "wall_s": c.wall, "wall_rel_det_nn": ratio, "wall_rel_per_seed_episode": per_seed_episode,
                 "wall_per_episode_s": c.wall_per_episode, "platforms": list(c.platforms),
                 **{f"time_{k}_s": c.timing.get(k) for k in TIME_PARTS},
                 **{f"diag_{k}": v for k, v in c.diagnostics.items()},
