@@ -1,6 +1,7 @@
-"""The campaign scripts under results/ (run_faithful.sh, run_walkers.sh, run_ablations.sh, planners/run.sh) against a fake
-`mbrl-mujoco` that logs its arguments: each script runs the benches it says, and `results/campaign.sh` commits a
-store after a bench that ran a cell, and only then, with the removal of a committed checkpoint."""
+"""The campaign scripts under results/ (run_faithful.sh, run_walkers.sh and its GPU part, run_ablations.sh,
+planners/run.sh) against a fake `mbrl-mujoco` that logs its arguments: each script runs the benches it says, and
+`results/campaign.sh` commits a store after a bench that ran a cell, and only then, with the removal of a committed
+checkpoint."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SCRIPTS = ["results/paper/run_faithful.sh", "results/paper/run_walkers.sh", "results/paper/run_ablations.sh",
-           "results/planners/run.sh"]
+SCRIPTS = ["results/paper/run_faithful.sh", "results/paper/run_walkers.sh", "results/paper/run_walkers_gpu.sh",
+           "results/paper/run_ablations.sh", "results/planners/run.sh"]
 
 FAKE_MBRL = """#!/usr/bin/env bash
 # A bench that logs its arguments, appends to its store and says it ran a cell when $RAN is 1.
@@ -93,6 +94,16 @@ def test_run_walkers_runs_the_walkers_on_pybullet_the_oracle_before_the_ensemble
     assert git(checkout, "log", "--format=%s").splitlines()[0] == (
         "results/paper: half_cheetah/prob_ensemble seeds 0,1,2,3,4 (faithful, pybullet)")
     assert [c for c in run_script(checkout, "results/paper/run_walkers.sh", "half_cheetah") if "hopper" in c] == []
+
+
+def test_run_walkers_gpu_runs_concrete_dropout_on_cuda_a_task_at_a_time(checkout: Path):
+    calls = run_script(checkout, "results/paper/run_walkers_gpu.sh")
+    assert calls == [f"bench --yes --workers 1 --threads 1 --results results/paper/results.db --profile paper --backend "
+                     f"pybullet --device cuda --envs {env} --models concrete_dropout --seeds 0,1,2,3,4"
+                     for env in ("hopper", "half_cheetah")]
+    assert git(checkout, "log", "--format=%s").splitlines()[:2] == [
+        f"results/paper: {env}/concrete_dropout seeds 0,1,2,3,4 (faithful, pybullet, cuda)"
+        for env in ("half_cheetah", "hopper")]
 
 
 def test_a_bench_that_ran_nothing_commits_nothing(checkout: Path):
