@@ -241,8 +241,8 @@ def det_nn_cells(cells: Sequence[CellSummary]) -> dict[tuple[str, str], CellSumm
 
 
 def wall_ratio(references: dict[tuple[str, str], CellSummary], cell: CellSummary) -> tuple[float | None, bool]:
-    """`cell`'s wall-clock over its det_nn reference's, and whether it is taken per seed and episode: so it is where
-    the two ran different numbers of them (a cell still running its seeds, the walkers' oracle's 11 episodes)."""
+    """`cell`'s wall-clock over its det_nn reference's, and whether that is per seed and episode, as it is where the
+    two ran different numbers of them (a cell still running its seeds, the walkers' oracle's 11 episodes)."""
     ref = references.get((cell.env, cell.variant), references.get((cell.env, "")))
     if ref is None or not ref.wall:
         return None, False
