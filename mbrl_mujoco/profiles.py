@@ -31,7 +31,7 @@ from mbrl_mujoco.models import MODEL_NAMES, MODELS, model_class
 from mbrl_mujoco.models.mlp import NeuralModel, _Ensemble
 from mbrl_mujoco.planning import planner_class
 from mbrl_mujoco.names import BACKENDS, VARIANTS
-from mbrl_mujoco.tasks import DEFAULT_VARIANT, get_task, task_class, task_variants
+from mbrl_mujoco.tasks import DEFAULT_VARIANT, Task, get_task, task_class, task_variants
 
 NN_MODELS = tuple(name for name, cls in MODELS.items() if issubclass(cls, NeuralModel))
 """The built-in NN-based models (their class carries its column of the paper's Table 4, `paper_hidden`)."""
@@ -375,22 +375,23 @@ PYBULLET_SIM_FACTOR = 7.0
 a control step and seed against 0.17 and 0.22 s (benchmarks/walkers_world.py)."""
 
 
-def _buffer_rows(config: RunConfig, start: int) -> tuple[list[int], int]:
+def _buffer_rows(config: RunConfig, task: Task, start: int) -> tuple[list[int], int]:
     """The buffer's rows before each planned episode of `config` from `start` on, and the steps of an episode."""
-    steps = config.episode_steps or get_task(config.env, **config.task_options).horizon
+    steps = config.episode_steps or task.horizon
     return [min(config.buffer_size, k * steps) for k in range(max(start, 1), config.episodes)], steps
 
 
-def neural_flops(config: RunConfig, *, start: int = 0) -> tuple[float, float]:
+def neural_flops(config: RunConfig, *, start: int = 0, task: Task | None = None) -> tuple[float, float]:
     """The dense layers' floating-point operations of a neural model's cell `config` (from episode `start` on): its
     planning's forward passes, every head's (an upper bound: the planner's mean-only calls skip concrete dropout's
     log-variance head, under 1 % of its products at the paper's sizes), and its training's at max_epochs (a forward,
-    a backward and the weights' gradients: three forward passes a row and member)."""
-    task = get_task(config.env, **config.task_options)
+    a backward and the weights' gradients: three forward passes a row and member). `task`: the config's, where the
+    caller has built it already."""
+    task = task or get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
     widths = layer_widths(model, task.obs_dim, task.act_dim)
     row_flops = 2 * sum(a * b for a, b in zip(widths, widths[1:]))
-    rows, steps = _buffer_rows(config, start)
+    rows, steps = _buffer_rows(config, task, start)
     planning = len(rows) * steps * h * s * n * model_class(model.name).passes(model) * row_flops
     return planning, sum(model.train.max_epochs * s * model.members * 3 * row_flops * b for b in rows)
 
@@ -403,12 +404,12 @@ def cost_estimate(config: RunConfig, *, start: int = 0) -> float:
     checkpoint holding `start` episodes."""
     task = get_task(config.env, **config.task_options)
     model, s, n, h = config.model, len(config.seeds), config.planner.n_sequences, config.planner.horizon
-    rows, steps = _buffer_rows(config, start)
+    rows, steps = _buffer_rows(config, task, start)
     planned = len(rows) * steps
     fixed = planned * h * planner_class(config.planner.name).rounds(config.planner) * MODEL_CALL_S  # per model call
     cls = model_class(model.name)
     if issubclass(cls, NeuralModel):
-        planning, training = neural_flops(config, start=start)
+        planning, training = neural_flops(config, start=start, task=task)
         beyond = sum(model.hidden) * UNIT_S + cls.draws_per_pass(model, task.obs_dim + task.act_dim) * MASK_S
         batches = sum(model.train.max_epochs * b / model.train.batch_size for b in rows)
         return (fixed + planning * FLOP_S + planned * h * s * n * cls.passes(model) * beyond
