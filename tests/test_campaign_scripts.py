@@ -87,7 +87,7 @@ def test_run_walkers_runs_the_walkers_on_pybullet_the_oracle_before_the_ensemble
     walkers = ("hopper", "half_cheetah")
     per_seed = lambda model: [(env, model, str(s)) for env in walkers for s in range(5)]  # noqa: E731
     together = lambda model: [(env, model, "0,1,2,3,4") for env in walkers]  # noqa: E731
-    oracle = [(env, "oracle", "0,1,2,3,4 --episodes 11") for env in walkers]
+    oracle = [(env, "oracle", f"{s} --episodes 11") for env in walkers for s in range(5)]
     assert cells == (per_seed("det_nn") + per_seed("gp") + oracle + together("det_ensemble")
                      + together("anchored_ensemble") + together("prob_ensemble"))
     assert all("--profile paper --backend pybullet" in c for c in calls)
