@@ -12,7 +12,6 @@ import torch
 from mbrl_mujoco.config import ModelConfig, TrainConfig
 from mbrl_mujoco.models import DynamicsModel, model_class
 from mbrl_mujoco.models.base import check_finite
-from mbrl_mujoco.models import mlp
 from mbrl_mujoco.models.mlp import HE_NORMAL_STD_CORRECTION
 from mbrl_mujoco.models.standardize import Standardizer
 from mbrl_mujoco.tasks import get_task
@@ -543,7 +542,7 @@ def test_concrete_dropout_in_place_path_equals_the_training_formula(passes, vari
 
 @pytest.mark.parametrize("name", ["det_nn", "det_ensemble", "anchored_ensemble", "prob_ensemble"])
 @pytest.mark.parametrize("standardize", [False, True])
-def test_the_planners_imagine_predicts_what_predict_does(name, standardize, monkeypatch):
+def test_the_planners_imagine_predicts_what_predict_does(name, standardize):
     """The planner's feature-major `imagine` (one product per layer, biases inside, the member mean in the last
     layer) against the obvious reference, H calls of `predict`: equal to rounding in float64, on three hidden
     layers of different widths and members that differ; the same best sequence is chosen."""
@@ -562,14 +561,6 @@ def test_the_planners_imagine_predicts_what_predict_does(name, standardize, monk
     assert fast.shape == (2, 200, 15, 3) and fast.dtype == F64
     torch.testing.assert_close(fast, slow, rtol=1e-12, atol=1e-12)
     assert torch.equal(score(task, obs, actions, fast).argmax(1), score(task, obs, actions, slow).argmax(1))
-    # In blocks of sequences (7 blocks of 28 or 29), the same numbers to rounding and the same choice: not bit for
-    # bit, since MKL may pick another kernel for another number of columns (it does on AMD CPUs, and here under
-    # MKL_CBWR=AVX2), which sums in another order.
-    whole = 2 * model.members * (16 + 1) * 200 * 8  # the first layer's activations: S·E·(h₁ + 1) × N, float64
-    monkeypatch.setattr(mlp, "ROLLOUT_BLOCK_BYTES", whole // 7 + 1)
-    blocked = model.imagine(obs, actions)
-    torch.testing.assert_close(blocked, fast, rtol=1e-12, atol=1e-12)
-    assert torch.equal(score(task, obs, actions, blocked).argmax(1), score(task, obs, actions, fast).argmax(1))
     # The layers are kept between calls, and made again when the weights or the scalers change.
     model.fit(x, 0.5 * torch.cos(x[..., :3]) - 0.2)
     with torch.no_grad():

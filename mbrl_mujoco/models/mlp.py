@@ -253,13 +253,6 @@ class NeuralModel(DynamicsModel):
             )
 
 
-ROLLOUT_BLOCK_BYTES = 1 << 20
-"""The most one layer's activations take in `imagine` (all seeds and members) before the sequences are split into
-blocks: about half of a core's L2 cache here. Measured by `imagine` on blocks, N = 500, H = 20: the pendulum's
-5-member ensemble at S = 5 (1.65 MB a layer) took 12.4 ms whole, 10.2 ms in 2 blocks; half_cheetah's 3×250 nets,
-compute-bound, were within noise whole or in 3 blocks, and more blocks than needed cost up to 30 %."""
-
-
 class _StackedMLP(NeuralModel):
     """S·E plain MLPs trained on the MSE; the prediction is the member mean, the epistemic variance the
     population variance (over E, not E − 1) of the member means. `config.init` picks the initial weights,
@@ -322,42 +315,35 @@ class _StackedMLP(NeuralModel):
 
     def imagine(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """`DynamicsModel.imagine` (the member mean fed back, H predictions), computed the planner's way
-        (`_planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over the sequences with its bias (and
-        any standardisation) inside, written into buffers made once per call. Equal to the row-major `predict`
-        path up to summation order; inputs are checked once, not at every step. The sequences go through in
-        blocks whose activations fit `ROLLOUT_BLOCK_BYTES`: the same numbers as in one block up to the kernel BLAS
-        picks for a block's width, fixed for a given configuration and machine."""
+        (`_planning_layers`): feature-major, every layer one product `Wᵀ @ xᵀ` over all N sequences with its bias
+        (and any standardisation) inside, written into buffers made once per call. Equal to the row-major `predict`
+        path up to summation order; inputs are checked once, not at every step. (Splitting the sequences into
+        blocks whose activations fit the L2 cache was tried: slower everywhere, up to 2.4× for the walkers'
+        ensembles, whose narrower blocks the BLAS runs at a fraction of its rate; docs/benchmarks.md.)"""
         self.check_rollout(obs, actions)
-        with torch.no_grad():
-            layers = self._planning_layers()
-            widest = max(w.shape[0] * w.shape[1] for w in (layers[0], *layers[1])) * actions.element_size()
-            blocks = actions.tensor_split(math.ceil(widest * actions.shape[1] / ROLLOUT_BLOCK_BYTES), dim=1)
-            rollouts = [self._rollout(obs, block, *layers) for block in blocks]
-            return rollouts[0] if len(rollouts) == 1 else torch.cat(rollouts, dim=1)
-
-    def _rollout(self, obs: torch.Tensor, actions: torch.Tensor, first: torch.Tensor, hidden: list[torch.Tensor],
-                 last: torch.Tensor) -> torch.Tensor:
         s, n, horizon, act_dim = actions.shape
         d = self.out_dim
-        # Step t's input, feature-major: [state_t, action_t, 1] (S × d+act+1 × N), all H + 1 of them in one buffer,
-        # so that each step writes its prediction where the next step reads its state.
-        inputs = torch.ones(s, horizon + 1, d + act_dim + 1, n, device=self.device, dtype=self.dtype)
-        inputs[:, 0, :d] = obs[:, :, None]
-        inputs[:, :horizon, d:-1] = actions.permute(0, 2, 3, 1)
-        steps, states = inputs.unbind(1), inputs[:, :, :d].unbind(1)  # the views, made once
-        # Each layer's activations, every member's rows `(S·E × h+1 × N)`; the first layer writes a seed's members
-        # as one block, the last reads them side by side.
-        first_out = torch.empty(s, first.shape[1], n, device=self.device, dtype=self.dtype)
-        activations = [first_out.view(s * self.members, -1, n)]
-        activations += [torch.empty(s * self.members, w.shape[1], n, device=self.device, dtype=self.dtype)
-                        for w in hidden]
-        last_in = activations[-1].view(s, -1, n)
-        for t in range(horizon):
-            torch.bmm(first, steps[t], out=first_out).relu_()
-            for w, x, z in zip(hidden, activations, activations[1:]):
-                torch.bmm(w, x, out=z).relu_()
-            torch.baddbmm(states[t], last, last_in, out=states[t + 1])  # s_{t+1} = s_t + Δ
-        return inputs[:, 1:, :d].permute(0, 3, 1, 2).contiguous()
+        with torch.no_grad():
+            first, hidden, last = self._planning_layers()
+            # Step t's input, feature-major: [state_t, action_t, 1] (S × d+act+1 × N), all H + 1 of them in one
+            # buffer, so that each step writes its prediction where the next step reads its state.
+            inputs = torch.ones(s, horizon + 1, d + act_dim + 1, n, device=self.device, dtype=self.dtype)
+            inputs[:, 0, :d] = obs[:, :, None]
+            inputs[:, :horizon, d:-1] = actions.permute(0, 2, 3, 1)
+            steps, states = inputs.unbind(1), inputs[:, :, :d].unbind(1)  # the views, made once
+            # Each layer's activations, every member's rows `(S·E × h+1 × N)`; the first layer writes a seed's
+            # members as one block, the last reads them side by side.
+            first_out = torch.empty(s, first.shape[1], n, device=self.device, dtype=self.dtype)
+            activations = [first_out.view(s * self.members, -1, n)]
+            activations += [torch.empty(s * self.members, w.shape[1], n, device=self.device, dtype=self.dtype)
+                            for w in hidden]
+            last_in = activations[-1].view(s, -1, n)
+            for t in range(horizon):
+                torch.bmm(first, steps[t], out=first_out).relu_()
+                for w, x, z in zip(hidden, activations, activations[1:]):
+                    torch.bmm(w, x, out=z).relu_()
+                torch.baddbmm(states[t], last, last_in, out=states[t + 1])  # s_{t+1} = s_t + Δ
+            return inputs[:, 1:, :d].permute(0, 3, 1, 2).contiguous()
 
     def _planning_layers(self) -> tuple[torch.Tensor, list[torch.Tensor], torch.Tensor]:
         """The weights of `imagine`, transposed, each with its bias as one more input column that multiplies a row
