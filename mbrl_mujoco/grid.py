@@ -224,6 +224,19 @@ class CheckpointedRunner:
         return Checkpoint(self.folder / digest, f"{digest}@{git_revision()}",
                           record=None if record is None else CheckpointRecord(*record), checked=True)
 
+    def other_revision(self, config: Any) -> tuple[int, str] | None:
+        """(episodes, revision) of the checkpoint of `config`'s run that the store vouches for but another code
+        revision wrote ('unknown' where it recorded none), which the cell would set aside and start over from its
+        first episode; None where there is no such file."""
+        checkpoint = self.checkpoint(config)
+        key = checkpoint.other_key()
+        if not isinstance(key, str) or checkpoint.record is None:
+            return None
+        digest, _, revision = key.partition("@")
+        if digest != checkpoint.name:
+            return None
+        return checkpoint.record.episodes, revision if revision not in ("", "None") else "unknown"
+
     def resumes_at(self, config: Any) -> int:
         """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one (or
         with one that fails a check, which the cell itself will then set aside)."""

@@ -227,6 +227,14 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used: unrecorded, not the recorded bytes, unreadable, or not of this cell."""
 
 
+class OtherKey(CheckpointError):
+    """A checkpoint sound in every other way, written under another key (bench: another code revision)."""
+
+    def __init__(self, key: object):
+        super().__init__("it belongs to another configuration or code revision")
+        self.key = key
+
+
 @dataclass(frozen=True)
 class Checkpoint:
     """Where a cell's loop state goes after every episode, so that a cell stopped mid-way (a killed bench, the end
@@ -284,18 +292,36 @@ class Checkpoint:
                 for file in files.values():
                     if file != wanted:
                         file.unlink(missing_ok=True)
-            if not wanted.exists():
-                return None  # (a finished run removed it; the record stays, naming bytes nobody has)
-            candidates = [wanted]
-        else:
-            candidates = [files[k] for k in sorted(files, reverse=True)]
-        for file in candidates:
+        for file in self._candidates(files):
             try:
                 return self._read(file)
             except CheckpointError as err:
                 if set_aside:
                     self.set_aside(file, str(err))
         return None
+
+    def other_key(self) -> object | None:
+        """The key of the file `load` would resume from where that file passes every check but the key's (it
+        was written under another key, and `load` would set it aside and start over); None otherwise (nothing to
+        resume from, or a file it would resume from). Changes nothing."""
+        keys = []
+        for file in self._candidates(self.files()):
+            try:
+                self._read(file)
+                return None
+            except OtherKey as err:
+                keys.append(err.key)
+            except CheckpointError:
+                pass
+        return keys[0] if keys else None
+
+    def _candidates(self, files: dict[int, Path]) -> list[Path]:
+        """The files `load` tries, in order: the recorded one alone where `checked` (none if a finished run removed
+        it: the record stays, naming bytes nobody has), else every one, the newest first."""
+        if self.checked:
+            wanted = None if self.record is None else self.file(self.record.episodes)
+            return [wanted] if wanted is not None and wanted.exists() else []
+        return [files[k] for k in sorted(files, reverse=True)]
 
     def _read(self, file: Path) -> dict:
         try:
@@ -316,7 +342,7 @@ class Checkpoint:
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise CheckpointError(f"it is not a checkpoint of format {CHECKPOINT_FORMAT}")
         if state.get("key") != self.key:
-            raise CheckpointError("it belongs to another configuration or code revision")
+            raise OtherKey(state.get("key"))
         episodes = state.get("episodes")
         expected = self.record.episodes if self.checked else int(file.name[len(self.path.name) + 1 : -3])
         if type(episodes) is not int or episodes != expected:
@@ -349,6 +375,7 @@ class Checkpoint:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             _write_file(part, data)
             os.replace(part, target)
+            _sync_folder(target.parent)
         except OSError as err:
             part.unlink(missing_ok=True)
             if err.filename is None:  # a failed write names no file; the message should
@@ -382,6 +409,16 @@ def _write_file(path: Path, data: bytes) -> None:
         f.write(data)
         f.flush()
         os.fsync(f.fileno())
+
+
+def _sync_folder(folder: Path) -> None:
+    """Flush `folder`'s entries to the disk, so that a rename into it outlasts a crash (the file's own fsync does
+    not), before the store records the checkpoint it names."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _loop_state(episodes: int, streams, model: DynamicsModel, buffer: ReplayBuffer, result: CellResult) -> dict:
