@@ -224,18 +224,22 @@ class CheckpointedRunner:
         return Checkpoint(self.folder / digest, f"{digest}@{git_revision()}",
                           record=None if record is None else CheckpointRecord(*record), checked=True)
 
-    def other_revision(self, config: Any) -> tuple[int, str] | None:
-        """(episodes, revision) of the checkpoint of `config`'s run that the store vouches for but another code
-        revision wrote ('unknown' where it recorded none), which the cell would set aside and start over from its
-        first episode; None where there is no such file."""
+    def why_not_resumed(self, config: Any) -> str | None:
+        """Why the run of `config` starts over from its first episode though the store records a checkpoint of it
+        (its file is missing, or another code revision wrote it); None where it resumes or has nothing to resume."""
         checkpoint = self.checkpoint(config)
+        if checkpoint.record is None:
+            return None
+        episodes = checkpoint.record.episodes
+        if not checkpoint.file(episodes).exists():
+            return f"its checkpoint after episode {episodes}, which the store records, is missing from {self.folder}"
         key = checkpoint.other_key()
-        if not isinstance(key, str) or checkpoint.record is None:
+        if not isinstance(key, str):
             return None
         digest, _, revision = key.partition("@")
         if digest != checkpoint.name:
             return None
-        return checkpoint.record.episodes, revision if revision not in ("", "None") else "unknown"
+        return f"its checkpoint after episode {episodes} is of code revision {revision or 'unknown'}"
 
     def resumes_at(self, config: Any) -> int:
         """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one (or

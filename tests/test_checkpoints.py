@@ -78,28 +78,35 @@ def test_an_interrupted_cell_resumes_from_the_checkpoint_the_store_recorded(tmp_
     assert not list(folder_of(db).iterdir())
 
 
-def test_a_checkpoint_of_another_code_revision_stops_bench_with_nothing_lost_until_start_over(tmp_path, monkeypatch,
-                                                                                               capsys):
-    """An upgrade between a stop and its resume: bench names the revision that wrote the checkpoint and starts
-    nothing (the stored episode and the file stay), and --start-over runs the cell again from its first episode."""
+@pytest.mark.parametrize("fault", ["another revision", "file missing"])
+def test_a_recorded_checkpoint_that_cannot_resume_stops_bench_with_nothing_lost_until_start_over(
+        tmp_path, monkeypatch, capsys, fault):
+    """An upgrade between a stop and its resume, or a checkpoint file lost (a machine that went down): bench says
+    why the cell would start over and starts nothing (the stored episode and the files stay), and --start-over runs
+    the cell again from its first episode."""
     clean, db = tmp_path / "clean.db", tmp_path / "r.db"
     assert cli_main(bench(clean)) == 0
     file = interrupted_after_first_episode(db, monkeypatch)
     stored = episodes_of(db)
-    writer = results.git_revision() or "unknown"
-    monkeypatch.setattr(results, "git_revision", lambda: "f00dcafe")
+    if fault == "another revision":
+        why = f"its checkpoint after episode 1 is of code revision {results.git_revision() or 'unknown'}"
+        monkeypatch.setattr(results, "git_revision", lambda: "f00dcafe")
+        reason_at_start = f"checkpoint {file} is not used: it belongs to another configuration or code revision"
+    else:
+        why = f"its checkpoint after episode 1, which the store records, is missing from {folder_of(db)}"
+        file.unlink()
+        reason_at_start = ""
+    files = sorted(folder_of(db).iterdir())
     capsys.readouterr()
     assert cli_main(bench(db, "--dry-run")) == 0
-    assert f"(1 in a checkpoint of code revision {writer}, which starts over: --start-over)" in capsys.readouterr().out
+    assert f"(starts over: {why}; bench refuses without --start-over)" in capsys.readouterr().out
     assert cli_main(bench(db)) == 2
     err = capsys.readouterr().err
-    assert "another code revision than this install's (f00dcafe)" in err
-    assert f"pendulum/det_nn seeds 0,1: its checkpoint at episode 1 by revision {writer}" in err
-    assert "add --start-over" in err
-    assert episodes_of(db) == stored and file.exists()
+    assert f"pendulum/det_nn seeds 0,1: {why}" in err
+    assert f"git checkout -- {db} {db}.checkpoints" in err and "add --start-over" in err
+    assert episodes_of(db) == stored and sorted(folder_of(db).iterdir()) == files
     assert cli_main(bench(db, "--start-over")) == 0
-    err = capsys.readouterr().err
-    assert f"checkpoint {file} is not used: it belongs to another configuration or code revision" in err
+    assert reason_at_start in capsys.readouterr().err
     assert episodes_of(db) == episodes_of(clean)
 
 

@@ -53,8 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default: {DEFAULT_RESULTS})")
     parser.add_argument("--force", action="store_true", help="redo every cell, even finished ones")
     parser.add_argument("--start-over", action="store_true",
-                        help="run a cell whose interrupted run's checkpoint another code revision wrote from its first "
-                             "episode, replacing the episodes stored (without it, bench refuses to start such a cell)")
+                        help="run a cell whose interrupted run's recorded checkpoint is missing or of another code "
+                             "revision from its first episode, replacing the episodes stored (without it, bench "
+                             "refuses to start such a cell)")
     parser.add_argument("--yes", action="store_true",
                         help=f"start even a grid estimated at more than {ASK_ABOVE_CORE_HOURS:g} core-hour(s) of work")
     parser.add_argument("--dry-run", action="store_true",
@@ -154,7 +155,7 @@ def main(args: argparse.Namespace) -> int:
             print_plan(cells, results, runner, force=args.force)
             return 0
         if not (args.force or args.start_over):
-            check_revisions(planned(cells, results, force=False).to_run, runner)
+            check_resumable(planned(cells, results, force=False).to_run, runner, results)
         check_cost(cells, results, runner, args)
         if args.results == DEFAULT_RESULTS:
             results.parent.mkdir(parents=True, exist_ok=True)  # only the default folder is made for the user
@@ -226,8 +227,8 @@ def print_plan(cells, results: Path, runner: Callable, *, force: bool) -> None:
     for cell, start, cost in zip(plan.to_run, starts, costs):
         seeds = ",".join(map(str, cell.seeds))
         resumed = f" ({start} in its checkpoint)" if start else ""
-        if other := other_revision(runner, cell):
-            resumed = f" ({other[0]} in a checkpoint of code revision {other[1]}, which starts over: --start-over)"
+        if why := why_not_resumed(runner, cell):
+            resumed = f" (starts over: {why}; bench refuses without --start-over)"
         print(f"  {cell.label:<{width}}  seeds {seeds:<10} {cell.episodes:>4} episodes{resumed}  {cost:6.2f} core-hours")
     taken = f", {len(plan.taken)} being run by another bench" if plan.taken else ""
     print(f"bench: would run {len(plan.to_run)} cells, estimated at {sum(costs):.1f} core-hours ({ESTIMATE_BAND}); "
@@ -248,28 +249,28 @@ def check_cost(cells, results: Path, runner: Callable, args: argparse.Namespace)
                          f"profile (--profile quick)")
 
 
-def check_revisions(cells, runner: Callable) -> None:
-    """Refuse, with ValueError, to start a cell whose interrupted run has a checkpoint that another code revision
-    wrote: the cell would set it aside and run again from its first episode, replacing the episodes stored (hours
-    of a long cell), where an install of that revision would go on from it."""
+def check_resumable(cells, runner: Callable, results: Path) -> None:
+    """Refuse, with ValueError, to start a cell whose interrupted run would start over from its first episode,
+    replacing the episodes stored (hours of a long cell), though the store records a checkpoint of it: one that
+    another code revision wrote (an install of that revision goes on from it) or whose file is missing."""
     from mbrl_mujoco.results import git_revision
 
-    stale = [(cell, other) for cell in cells if (other := other_revision(runner, cell))]
+    stale = [(cell, why) for cell in cells if (why := why_not_resumed(runner, cell))]
     if stale:
-        lines = "; ".join(f"{cell.label} seeds {','.join(map(str, cell.seeds))}: its checkpoint at episode {episodes} "
-                          f"by revision {revision}" for cell, (episodes, revision) in stale)
-        raise ValueError(f"the checkpoints of interrupted runs were written by another code revision than this "
-                         f"install's ({git_revision() or 'unknown'}), so those runs would start over ({lines}); "
-                         f"resume them with an install of that revision, or add --start-over to run them again "
-                         f"from their first episode, replacing the episodes stored")
+        lines = "; ".join(f"{cell.label} seeds {','.join(map(str, cell.seeds))}: {why}" for cell, why in stale)
+        raise ValueError(f"interrupted runs would start over from their first episode, replacing the episodes "
+                         f"stored ({lines}); resume them with an install of the revision that wrote a checkpoint "
+                         f"(this one is {git_revision() or 'unknown'}) or with the missing files put back (a "
+                         f"committed store and its checkpoints: git checkout -- {results} {results}.checkpoints), "
+                         f"or add --start-over to run them again from their first episode")
 
 
-def other_revision(runner: Callable, cell) -> tuple[int, str] | None:
-    """(episodes, revision) of `cell`'s checkpoint where another code revision wrote it (`CheckpointedRunner`), None
-    where there is none such or the runner keeps no checkpoints."""
+def why_not_resumed(runner: Callable, cell) -> str | None:
+    """Why `cell` starts over though the store records its checkpoint (`CheckpointedRunner`); None where it does
+    not, or the runner keeps no checkpoints."""
     from mbrl_mujoco.grid import CheckpointedRunner
 
-    return runner.other_revision(cell.config) if isinstance(runner, CheckpointedRunner) else None
+    return runner.why_not_resumed(cell.config) if isinstance(runner, CheckpointedRunner) else None
 
 
 def resumes_at(runner: Callable, cell) -> int:
