@@ -239,7 +239,8 @@ class CheckpointedRunner:
         digest, _, revision = key.partition("@")
         if digest != checkpoint.name:
             return None
-        return f"its checkpoint after episode {episodes} is of code revision {revision or 'unknown'}"
+        revision = revision if revision not in ("", "None") else "unknown"  # (written where git said nothing)
+        return f"its checkpoint after episode {episodes} is of code revision {revision}"
 
     def resumes_at(self, config: Any) -> int:
         """The episodes the run of `config` will not run again: those its checkpoint holds, 0 without one (or
