@@ -308,7 +308,9 @@ def test_a_killed_cell_resumes_after_its_last_episode(tmp_path, capsys):
 
     # Its estimate is of the episodes its checkpoint does not hold.
     from mbrl_mujoco.profiles import cost_estimate
+    from mbrl_mujoco.results import git_revision
 
+    git_revision.cache_clear()  # (this process's, as a fresh bench reads it: the checkout's HEAD may have moved)
     assert cli_main(bench_args(killed, "--dry-run", **grid_args)) == 0
     [line, _] = capsys.readouterr().out.splitlines()
     [cell] = _cells(["pendulum"], ["det_nn"], 4)
