@@ -154,9 +154,10 @@ def main(args: argparse.Namespace) -> int:
         if args.dry_run:
             print_plan(cells, results, runner, force=args.force)
             return 0
+        to_run = planned(cells, results, force=args.force).to_run
         if not (args.force or args.start_over):
-            check_resumable(planned(cells, results, force=False).to_run, runner, results)
-        check_cost(cells, results, runner, args)
+            check_resumable(to_run, runner, results)
+        check_cost(to_run, runner, args)
         if args.results == DEFAULT_RESULTS:
             results.parent.mkdir(parents=True, exist_ok=True)  # only the default folder is made for the user
         store = ResultsStore(results)
@@ -235,12 +236,10 @@ def print_plan(cells, results: Path, runner: Callable, *, force: bool) -> None:
           f"{len(plan.done)} finished earlier{taken}; results in {results}")
 
 
-def check_cost(cells, results: Path, runner: Callable, args: argparse.Namespace) -> None:
-    """Print the estimated work of the cells still to run (all of them when the store does not exist yet), less
-    the episodes their checkpoints hold; refuse, with ValueError, to start more than ASK_ABOVE_CORE_HOURS of it
-    without --yes."""
-    cells = planned(cells, results, force=args.force).to_run
-    hours = sum(remaining_cost(cell, resumes_at(runner, cell)) for cell in cells)
+def check_cost(to_run, runner: Callable, args: argparse.Namespace) -> None:
+    """Print the estimated work of the cells still to run, `to_run`, less the episodes their checkpoints hold;
+    refuse, with ValueError, to start more than ASK_ABOVE_CORE_HOURS of it without --yes."""
+    hours = sum(remaining_cost(cell, resumes_at(runner, cell)) for cell in to_run)
     print(f"bench: estimated work {hours:.1f} core-hours on a CPU like the development machine's ({ESTIMATE_BAND})",
           file=sys.stderr)
     if hours > ASK_ABOVE_CORE_HOURS and not args.yes:
