@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import re
 from pathlib import Path
 
@@ -38,10 +39,10 @@ PUBLISHED = [  # (folder, profile, file, extra table options)
 PLOTTED = [("quick", "quick"), ("paper", "paper")]
 """(folder, profile): Figure 1, curves, compute time, aggregate, and where the store holds variants the ablations."""
 PAGES = {  # the pages that quote the published tables, and the generated blocks each holds
-    "README.md": ("headline",),
+    "README.md": ("headline", "paper tally"),
     "docs/results-quick.md": ("quick returns", "quick aggregate", "quick improvement"),
     "docs/planners.md": ("planners quick", "planners paper"),
-    "docs/results-paper.md": ("paper tables", "paper aggregate", "walker campaign", "gpu estimate"),
+    "docs/results-paper.md": ("paper tally", "paper tables", "paper aggregate", "walker campaign", "gpu estimate"),
     "docs/trust.md": ("paper trust", "paper diagnostics"),
 }
 
@@ -54,8 +55,9 @@ def plot_args(folder: str, profile: str, out: Path) -> list[str]:
             "--format", "png,pdf", *(FAITHFUL if folder == "paper" else [])]
 
 
+PAPER_SEEDS = 5
+"""The paper profile's seeds: a cell with fewer is not done."""
 WALKERS = ("hopper", "half_cheetah")
-WALKER_SEEDS = 5
 WALKER_ORACLE_EPISODES = 11
 """The walkers' campaign (results/paper/run_walkers.sh): 5 seeds of every model on the pybullet backend, the
 oracle's 10 planned episodes a seed (it does not learn), and concrete dropout left to a GPU (benchmarks/gpu.sh)."""
@@ -75,7 +77,7 @@ def gpu_estimate() -> list[str]:
     from mbrl_mujoco.viz.tables import task_label
 
     flops = [sum(neural_flops(resolve_config(env, "concrete_dropout", profile="paper", backend="pybullet",
-                                             seeds=tuple(range(WALKER_SEEDS)), device="cpu"))) for env in WALKERS]
+                                             seeds=tuple(range(PAPER_SEEDS)), device="cpu"))) for env in WALKERS]
     lines = ["| GPU (peak float32) | " + " | ".join(task_label(env) for env in WALKERS) + " |",
              "| --- |" + " --- |" * len(WALKERS)]
     for gpu, tflops in GPU_FP32_TFLOPS.items():
@@ -98,20 +100,40 @@ def walker_campaign(cells: list[dict]) -> list[str]:
     for model in MODEL_NAMES:
         row = []
         for env in WALKERS:
-            config = resolve_config(env, model, profile="paper", backend="pybullet", seeds=tuple(range(WALKER_SEEDS)),
+            config = resolve_config(env, model, profile="paper", backend="pybullet", seeds=tuple(range(PAPER_SEEDS)),
                                     episodes=WALKER_ORACLE_EPISODES if model == "oracle" else None, device="cpu")
             seeds = done.get((env, model))
-            hours = cost_estimate(config) / 3600 * (1 - (seeds or 0) / WALKER_SEEDS)
+            hours = cost_estimate(config) / 3600 * (1 - (seeds or 0) / PAPER_SEEDS)
             if model == "concrete_dropout":
                 gpu += hours
                 row.append(f"GPU work: {hours:.0f} core-hours on this CPU")
                 continue
             left += hours
-            row.append(f"to run, {hours:.1f}" if seeds is None else "done" if seeds == WALKER_SEEDS
-                       else f"{seeds} of {WALKER_SEEDS} seeds, {hours:.1f} left")
+            row.append(f"to run, {hours:.1f}" if seeds is None else "done" if seeds == PAPER_SEEDS
+                       else f"{seeds} of {PAPER_SEEDS} seeds, {hours:.1f} left")
         lines.append(f"| {row_label((model, ''))} | " + " | ".join(row) + " |")
     return [*lines, "", f"Left to run on a CPU: about {left:.0f} core-hours (0.6 to 3 times the true time), besides "
             f"concrete dropout's {gpu:.0f}, which are GPU work.", ""]
+
+
+def paper_tally(cells: list[dict]) -> list[str]:
+    """The sentence that counts the faithful learnt-model means done (every seed of the cell in `cells`, table.json's)
+    within 2 combined standard errors of the paper's Table 1, and names each one outside, with its distance in them."""
+    from mbrl_mujoco.viz.tables import PAPER_TABLE1, row_label, task_label
+
+    done = [c for c in cells if c["variant"] == "" and c["seeds"] == PAPER_SEEDS
+            and c["model"] in PAPER_TABLE1.get(c["task"], {})]
+    outside = []
+    for cell in done:
+        mean, se = PAPER_TABLE1[cell["task"]][cell["model"]]
+        distance = (cell["mean"] - mean) / math.hypot(cell["se"], se)
+        if abs(distance) > 2:
+            outside.append(f"{row_label((cell['model'], ''))} on {task_label(cell['task'])} "
+                           f"({abs(distance):.1f} {'above' if distance > 0 else 'below'})")
+    named = ", ".join(outside[:-1]) + " and " + outside[-1] if len(outside) > 1 else "".join(outside)
+    return [f"{len(done) - len(outside)} of the {len(done)} learnt-model means done (every seed of the cell in) lie "
+            "within 2 combined standard errors of the paper's Table 1"
+            + (f"; the {len(outside)} outside: {named}." if outside else "."), ""]
 
 
 def printed(argv: list[str], what: str) -> str:
@@ -178,6 +200,7 @@ def blocks() -> dict[str, list[str]]:
     comparison, paper_table = (paper / "comparison.md").read_text(), (paper / "table.md").read_text()
     quick_table = (quick / "table.md").read_text()
     aggregate = table_rows(paper_table, "Aggregate over tasks")
+    cells = json.loads((paper / "table.json").read_text())["cells"]
     return {
         "headline": [*table_rows(comparison, "Returns beside the paper's Table 1"), ""],
         "quick returns": [caption(quick_table, "Returns"), "", *table_rows(quick_table, "Returns"), ""],
@@ -199,7 +222,8 @@ def blocks() -> dict[str, list[str]]:
         "paper aggregate": [  # the faithful rows
             *aggregate[:2], *(row for row in aggregate[2:] if " · " not in row.split(" | ")[0]), ""],
         "paper diagnostics": diagnostics_rows(paper_table),
-        "walker campaign": walker_campaign(json.loads((paper / "table.json").read_text())["cells"]),
+        "paper tally": paper_tally(cells),
+        "walker campaign": walker_campaign(cells),
         "gpu estimate": gpu_estimate(),
         "paper trust": [*table_rows((paper / "trust.md").read_text().split("\n## Across ")[1]), ""],
     }

@@ -52,8 +52,26 @@ def test_pages_quote_the_published_tables_in_generated_blocks(page):
 
 
 def test_every_generated_block_is_on_a_page():
-    placed = [name for names in publish.PAGES.values() for name in names]
-    assert sorted(placed) == sorted(publish.blocks()), "a generated block is on no page, or on two"
+    placed = {name for names in publish.PAGES.values() for name in names}
+    assert placed == set(publish.blocks()), "a generated block is on no page, or a page names one that is not made"
+
+
+def test_the_tally_counts_finished_faithful_cells_and_names_those_outside_2_combined_standard_errors():
+    def cell(task, model, mean, se, seeds=5, variant=""):
+        return {"task": task, "model": model, "mean": mean, "se": se, "seeds": seeds, "variant": variant}
+
+    paper_nn = -424.68, 25.76  # the pendulum's deterministic NN in the paper's Table 1
+    cells = [cell("pendulum", "det_nn", paper_nn[0] - 2.1 * (2 * paper_nn[1] ** 2) ** 0.5, paper_nn[1]),
+             cell("reacher", "gp", -31.80, 0.36),
+             cell("hopper", "gp", -2000.0, 1.0, seeds=3),  # not done: not counted
+             cell("pendulum", "det_nn", 0.0, 1.0, variant="ours"),  # not faithful
+             cell("pendulum", "oracle", -246.5, 14.3),  # not in the paper's table
+             cell("inverted_pendulum", "det_ensemble", -81.48 + 2.5 * (2 * 18.98 ** 2) ** 0.5, 18.98)]
+    assert publish.paper_tally(cells) == [
+        "1 of the 3 learnt-model means done (every seed of the cell in) lie within 2 combined standard errors of the "
+        "paper's Table 1; the 2 outside: Deterministic NN on Pendulum (2.1 below) and Deterministic Ensemble on "
+        "InvertedPendulum (2.5 above).", ""]
+    assert publish.paper_tally(cells[1:2])[0].endswith("standard errors of the paper's Table 1.")
 
 
 def test_an_unknown_or_unclosed_block_is_an_error():
