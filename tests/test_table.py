@@ -185,7 +185,7 @@ def test_a_variant_is_a_row_of_its_own(store_path):
     assert cells[("reacher", "det_nn", "")].returns.tolist() == KNOWN[("reacher", "det_nn")]  # replaced by nothing
     text = table(store_path, "markdown")
     # the variant's 5.5 is the best reacher row; the profile's own det_nn row is still there, now not bold
-    assert "| Deterministic NN · planner.horizon=5 | — | **5.50 ± 0.50 (1 of 3 seeds)** |" in text
+    assert "| Deterministic NN · planner.horizon=5 | — | **5.50 ± 0.50 (1 of 3 seeds, 2 of 4 episodes)** |" in text
     mean, se, _ = hand_mean_se(KNOWN[("reacher", "det_nn")])
     assert f"| Deterministic NN | -57.00 ± 8.36 | {mean:.2f} ± {se:.2f} |" in text
     records = json.loads(table(store_path, "json"))["cells"]
@@ -223,10 +223,11 @@ def test_runs_of_other_seeds_pool_and_a_rerun_seed_supersedes(tmp_path):
     assert "| Gaussian Process | 12 s in 2 runs |" in text and "| Gaussian Process · gp_mode=fitted | 6 s |" in text
 
 
-def test_compute_is_relative_per_seed_and_episode_where_the_counts_differ_from_det_nns(tmp_path):
-    """A cell with fewer seeds than det_nn (one still running them) or fewer episodes (the walkers' oracle) is set
-    against det_nn's time per seed and episode, and says so; one with the same counts, against its whole time."""
-    path = tmp_path / "compute.db"
+@pytest.fixture
+def uneven_path(tmp_path):
+    """A pendulum store whose GP has run 1 of det_nn's 3 seeds (one still running them) and whose oracle 2 of its 4
+    episodes (as the walkers' oracle, which does not learn); every return -1, det_nn 2 s an episode."""
+    path = tmp_path / "uneven.db"
     with ResultsStore(path) as store:
         for model, seeds, episodes, wall in (("det_nn", [0, 1, 2], 4, 2.0), ("det_ensemble", [0, 1, 2], 4, 5.0),
                                              ("gp", [0], 4, 3.0), ("oracle", [0, 1, 2], 2, 1.0)):
@@ -235,6 +236,20 @@ def test_compute_is_relative_per_seed_and_episode_where_the_counts_differ_from_d
             for e in range(episodes):
                 store.add_episode(run, seeds, EpisodeEvent(e, np.full(len(seeds), -1.0)), wall_s=wall)
             store.finish_run(run)
+    return path
+
+
+def test_a_return_with_fewer_seeds_or_episodes_than_its_tasks_others_says_how_many(uneven_path):
+    returns = table(uneven_path, "markdown").split("### Returns")[1].split("###")[0]
+    assert "| Deterministic Ensemble | **-1.00 ± 0.00** |" in returns  # all tied: each learnt model in bold
+    assert "| Gaussian Process | **-1.00 ± 0.00 (1 of 3 seeds)** |" in returns
+    assert "| Oracle (simulator) | -1.00 ± 0.00 (2 of 4 episodes) |" in returns
+
+
+def test_compute_is_relative_per_seed_and_episode_where_the_counts_differ_from_det_nns(uneven_path):
+    """A cell with fewer seeds than det_nn or fewer episodes is set against det_nn's time per seed and episode, and
+    says so; one with the same counts, against its whole time."""
+    path = uneven_path
     compute = table(path, "markdown").split("### Compute time")[1].split("###")[0]
     # det_nn: 8 s for 3 seeds × 4 episodes, 0.667 s each; the GP 3 s a seed-episode, the oracle 2 s / 6
     assert "| Deterministic Ensemble | 20 s (2.5×) |" in compute

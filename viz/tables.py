@@ -542,10 +542,13 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
 
 def _mean_se(cell: CellSummary, cells: Sequence[CellSummary]) -> str:
     """'mean ± se', flagged with its seed count where the cell has fewer seeds than others on its task (its seeds
-    run separately and not all finished yet)."""
-    text = f"{_num(cell.mean)} ± {_num(cell.se)}"
-    full = max(c.n_seeds for c in cells if c.env == cell.env)
-    return text if cell.n_seeds == full else f"{text} ({cell.n_seeds} of {full} seeds)"
+    run separately and not all finished yet), and with its episodes where fewer than others' (the walkers' oracle,
+    which does not learn, runs only as many as its mean needs)."""
+    task = [c for c in cells if c.env == cell.env]
+    seeds, episodes = max(c.n_seeds for c in task), max(c.n_episodes for c in task)
+    flags = [f"{cell.n_seeds} of {seeds} seeds"] * (cell.n_seeds < seeds)
+    flags += [f"{cell.n_episodes} of {episodes} episodes"] * (cell.n_episodes < episodes)
+    return f"{_num(cell.mean)} ± {_num(cell.se)}" + (f" ({', '.join(flags)})" if flags else "")
 
 
 def _ranks(ours: dict[str, float], paper: dict[str, float], model: str) -> str:
