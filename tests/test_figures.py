@@ -109,6 +109,31 @@ def test_figure1_is_a_panel_per_task_with_one_legend_for_the_figure(cells):
     assert legend.get_title().get_text() == "mean of 3 seeds, band ± 1 standard error; episode 0 is random"
 
 
+def test_a_curve_of_fewer_episodes_goes_on_dotted_at_the_mean_of_its_planned_ones(cells):
+    """As the walkers' oracle, which runs 11 of the learners' 100 episodes: its curve stops, its planned mean goes on."""
+    def cut(c):
+        if (c.env, c.model) != ("hopper", "oracle"):
+            return c
+        return dataclasses.replace(c, returns=c.returns[:, :5], curve_mean=c.curve_mean[:5], curve_std=c.curve_std[:5])
+
+    short = [cut(c) for c in cells]
+    fig = plots.figure_paper(short, list(ENVS), select_rows("faithful", all_rows(cells)))
+    for ax in (ax for ax in fig.axes if ax.get_visible()):
+        dotted = [line for line in ax.get_lines() if line.get_linestyle() == ":"]
+        if ax.get_title() != "Hopper":
+            assert not dotted
+            continue
+        oracle = next(c for c in short if (c.env, c.model) == ("hopper", "oracle"))
+        (line,) = dotted
+        assert list(line.get_xdata()) == [4, EPISODES - 1]
+        np.testing.assert_allclose(line.get_ydata(), [oracle.curve_mean[1:].mean()] * 2)
+        assert line.get_color() == ax.get_lines()[-2].get_color()  # the oracle's own curve, drawn just before
+    legend = fig.legends[0]
+    assert [t.get_text() for t in legend.get_texts()] == [row_label(r) for r in FAITHFUL]  # no entry of its own
+    assert " ".join(legend.get_title().get_text().split()).endswith(  # the title wrapped to the figure's width
+        "episode 0 is random; dotted: the planned mean of a row that ran fewer episodes")
+
+
 def undrawn(fig) -> set[int]:
     """Ids of the tick labels matplotlib keeps but does not draw: those of ticks outside the axis' view."""
     out = set()

@@ -95,8 +95,16 @@ def curve_band(cell: CellSummary) -> tuple[np.ndarray, np.ndarray]:
     return cell.curve_mean - se, cell.curve_mean + se
 
 
+def task_episodes(cells: Sequence[CellSummary], env: str) -> int:
+    """The most episodes a cell of the task `env` ran: a curve that stops before them is one of fewer (`plot_curves`)."""
+    return max(c.n_episodes for c in cells if c.env == env)
+
+
 def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row]) -> None:
-    """Seed-mean return per episode with a band of ± 1 standard error over seeds (`curve_band`); no smoothing."""
+    """Seed-mean return per episode with a band of ± 1 standard error over seeds (`curve_band`); no smoothing. A
+    cell of fewer episodes than the task's others (the walkers' oracle: it does not learn, so it runs only as many as
+    its mean needs) goes on to the task's last episode as a dotted line at the mean of its planned episodes."""
+    last = task_episodes(cells, env) - 1
     for row in rows:
         cell = next((c for c in cells if c.env == env and c.row == row), None)
         if cell is None:
@@ -107,6 +115,9 @@ def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row])
         if cell.n_seeds > 1:
             low, high = curve_band(cell)
             ax.fill_between(episodes, low, high, color=style["color"], alpha=BAND_ALPHA, linewidth=0)
+        if 1 < cell.n_episodes <= last:
+            planned = float(cell.curve_mean[1:].mean())
+            ax.plot([cell.n_episodes - 1, last], [planned, planned], color=style["color"], linestyle=":")
     n_seeds = sorted({c.n_seeds for c in cells if c.env == env})
     ax.set_title(task_label(env))
     ax.set_xlabel("episode (0: random)")
@@ -233,7 +244,10 @@ def figure_paper(cells: Sequence[CellSummary], envs: Sequence[str], rows: Sequen
 
 def figure1_caption(cells: Sequence[CellSummary], envs: Sequence[str]) -> str:
     """What Figure 1's curves are, for its legend's title and the caption the plot command prints."""
-    return f"{_caption_seeds([c for c in cells if c.env in envs])}; episode 0 is random"
+    shown = [c for c in cells if c.env in envs]
+    short = any(c.n_episodes < task_episodes(shown, c.env) for c in shown)
+    return (f"{_caption_seeds(shown)}; episode 0 is random"
+            + ("; dotted: the planned mean of a row that ran fewer episodes" if short else ""))
 
 
 TIME_TICKS = ((1, "1 s"), (10, "10 s"), (60, "1 min"), (600, "10 min"), (3600, "1 h"), (36_000, "10 h"),
