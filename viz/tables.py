@@ -546,8 +546,9 @@ def _mean_se(cell: CellSummary, cells: Sequence[CellSummary]) -> str:
     which does not learn, runs only as many as its mean needs)."""
     task = [c for c in cells if c.env == cell.env]
     seeds, episodes = max(c.n_seeds for c in task), max(c.n_episodes for c in task)
-    flags = [f"{cell.n_seeds} of {seeds} seeds"] * (cell.n_seeds < seeds)
-    flags += [f"{cell.n_episodes} of {episodes} episodes"] * (cell.n_episodes < episodes)
+    flags = [f"{cell.n_seeds} of {seeds} seeds"] if cell.n_seeds < seeds else []
+    if cell.n_episodes < episodes:
+        flags.append(f"{cell.n_episodes} of {episodes} episodes")
     return f"{_num(cell.mean)} ± {_num(cell.se)}" + (f" ({', '.join(flags)})" if flags else "")
 
 
