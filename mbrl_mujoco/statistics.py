@@ -86,6 +86,13 @@ class CellSummary:
         return int(self.returns.shape[1])
 
     @property
+    def planned_mean(self) -> float:
+        """The mean return of its planned episodes (1 onward: episode 0 is random) over seeds; of its one episode
+        where it has only one."""
+        planned = self.returns[:, 1:] if self.n_episodes > 1 else self.returns
+        return float(planned.mean())
+
+    @property
     def row(self) -> tuple[str, str]:
         """(model, variant): the cell's row in a table."""
         return (self.model, self.variant)
@@ -253,10 +260,7 @@ def _with_sample_efficiency(cells: list[CellSummary], task_options: list[str]) -
         group = [cells[i] for i in members]
         random_return = float(np.concatenate([c.returns[:, 0] for c in group]).mean())
         oracle = sorted((c for c in group if c.model == "oracle"), key=lambda c: c.variant != "")
-        oracle_return = math.nan
-        if oracle:
-            planned = oracle[0].returns[:, 1:] if oracle[0].n_episodes > 1 else oracle[0].returns
-            oracle_return = float(planned.mean())
+        oracle_return = oracle[0].planned_mean if oracle else math.nan
         for i, c in zip(members, group):
             out[i] = (replace(c, random_return=random_return, oracle_return=oracle_return,
                                episodes_to_threshold=episodes_to_threshold(c.curve_mean, random_return, oracle_return)))

@@ -249,13 +249,12 @@ def test_a_return_with_fewer_seeds_or_episodes_than_its_tasks_others_says_how_ma
 def test_compute_is_relative_per_seed_and_episode_where_the_counts_differ_from_det_nns(uneven_path):
     """A cell with fewer seeds than det_nn or fewer episodes is set against det_nn's time per seed and episode, and
     says so; one with the same counts, against its whole time."""
-    path = uneven_path
-    compute = table(path, "markdown").split("### Compute time")[1].split("###")[0]
+    compute = table(uneven_path, "markdown").split("### Compute time")[1].split("###")[0]
     # det_nn: 8 s for 3 seeds × 4 episodes, 0.667 s each; the GP 3 s a seed-episode, the oracle 2 s / 6
     assert "| Deterministic Ensemble | 20 s (2.5×) |" in compute
     assert "| Gaussian Process | 12 s (4.5× a seed-episode) |" in compute
     assert "| Oracle (simulator) | 2 s (0.5× a seed-episode) |" in compute
-    cells = {c["model"]: c for c in json.loads(table(path, "json"))["cells"]}
+    cells = {c["model"]: c for c in json.loads(table(uneven_path, "json"))["cells"]}
     assert cells["gp"]["wall_rel_det_nn"] == pytest.approx(4.5) and cells["gp"]["wall_rel_per_seed_episode"]
     assert cells["det_ensemble"]["wall_rel_det_nn"] == pytest.approx(2.5)
     assert not cells["det_ensemble"]["wall_rel_per_seed_episode"]

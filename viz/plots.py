@@ -20,7 +20,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import MaxNLocator, NullLocator  # noqa: E402
 
 from mbrl_mujoco.statistics import CellSummary  # noqa: E402
-from mbrl_mujoco.viz.tables import Row, row_label, task_label  # noqa: E402
+from mbrl_mujoco.viz.tables import Row, row_label, task_episodes, task_label  # noqa: E402
 
 # Okabe-Ito colours (distinguishable with the common colour-vision deficiencies); the oracle in black, dashed.
 MODEL_STYLES = {
@@ -95,11 +95,6 @@ def curve_band(cell: CellSummary) -> tuple[np.ndarray, np.ndarray]:
     return cell.curve_mean - se, cell.curve_mean + se
 
 
-def task_episodes(cells: Sequence[CellSummary], env: str) -> int:
-    """The most episodes a cell of the task `env` ran: a curve that stops before them is one of fewer (`plot_curves`)."""
-    return max(c.n_episodes for c in cells if c.env == env)
-
-
 def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row]) -> None:
     """Seed-mean return per episode with a band of ± 1 standard error over seeds (`curve_band`); no smoothing. A
     cell of fewer episodes than the task's others (the walkers' oracle: it does not learn, so it runs only as many as
@@ -116,8 +111,7 @@ def plot_curves(ax, cells: Sequence[CellSummary], env: str, rows: Sequence[Row])
             low, high = curve_band(cell)
             ax.fill_between(episodes, low, high, color=style["color"], alpha=BAND_ALPHA, linewidth=0)
         if 1 < cell.n_episodes <= last:
-            planned = float(cell.curve_mean[1:].mean())
-            ax.plot([cell.n_episodes - 1, last], [planned, planned], color=style["color"], linestyle=":")
+            ax.plot([cell.n_episodes - 1, last], [cell.planned_mean] * 2, color=style["color"], linestyle=":")
     n_seeds = sorted({c.n_seeds for c in cells if c.env == env})
     ax.set_title(task_label(env))
     ax.set_xlabel("episode (0: random)")

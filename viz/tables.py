@@ -540,12 +540,17 @@ def paper_comparison(cells: Sequence[CellSummary]) -> list[Table]:
     ]
 
 
+def task_episodes(cells: Sequence[CellSummary], env: str) -> int:
+    """The most episodes a cell of the task `env` ran: a cell that stops before them is one of fewer (the walkers'
+    oracle), which its return (`_mean_se`) and its curve (`plots.plot_curves`) say."""
+    return max(c.n_episodes for c in cells if c.env == env)
+
+
 def _mean_se(cell: CellSummary, cells: Sequence[CellSummary]) -> str:
     """'mean ± se', flagged with its seed count where the cell has fewer seeds than others on its task (its seeds
     run separately and not all finished yet), and with its episodes where fewer than others' (the walkers' oracle,
     which does not learn, runs only as many as its mean needs)."""
-    task = [c for c in cells if c.env == cell.env]
-    seeds, episodes = max(c.n_seeds for c in task), max(c.n_episodes for c in task)
+    seeds, episodes = max(c.n_seeds for c in cells if c.env == cell.env), task_episodes(cells, cell.env)
     flags = [f"{cell.n_seeds} of {seeds} seeds"] if cell.n_seeds < seeds else []
     if cell.n_episodes < episodes:
         flags.append(f"{cell.n_episodes} of {episodes} episodes")
