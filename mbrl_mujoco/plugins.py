@@ -1,22 +1,27 @@
 """Plugins: a class named by a built-in registry entry, an installed entry point of a group, or `module:Class`.
 
 Models (`mbrl_mujoco.models`), planners (`mbrl_mujoco.planners`) and tasks (`mbrl_mujoco.tasks`) are found this
-way. Entry points are read when asked, never at import, and a plugin that cannot be loaded costs only itself: the
-error names it.
+way. Entry points are read when first asked, never at import, then kept for the process (reading them scans every
+installed distribution: a table of a plugin's runs asks once per row), and a plugin that cannot be loaded costs
+only itself: the error names it.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from importlib import import_module, metadata
 from importlib.util import find_spec
+from types import MappingProxyType
 from typing import Mapping, Sequence
 
 
-def entry_points(group: str) -> dict[str, str]:
-    """The installed entry points of `group`, name → "module:Class"."""
-    return {ep.name: ep.value for ep in metadata.entry_points(group=group)}
+@functools.cache
+def entry_points(group: str) -> Mapping[str, str]:
+    """The installed entry points of `group`, name → "module:Class", as this process first read them
+    (`entry_points.cache_clear()` reads them anew)."""
+    return MappingProxyType({ep.name: ep.value for ep in metadata.entry_points(group=group)})
 
 
 def names(built_in: Mapping[str, object], group: str) -> tuple[str, ...]:

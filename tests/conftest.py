@@ -55,3 +55,30 @@ def second_fit_diverges(monkeypatch):
 
     monkeypatch.setattr(loop, "build_model", build)
     return message
+
+
+@pytest.fixture
+def installed_entry_points(monkeypatch):
+    """`install(group, {name: "module:Class"})` makes those the installed entry points of `group`, as a package's
+    pyproject.toml would (the other groups stay as installed); the process's read of them is redone before and
+    after the test."""
+    import importlib.metadata
+
+    from mbrl_mujoco import plugins
+
+    real = importlib.metadata.entry_points
+    fake: dict[str, importlib.metadata.EntryPoints] = {}
+
+    def entry_points(**params):
+        group = params.get("group")
+        return fake[group] if group in fake else real(**params)
+
+    def install(group: str, targets: dict[str, str]) -> None:
+        fake[group] = importlib.metadata.EntryPoints(
+            importlib.metadata.EntryPoint(name, value, group) for name, value in targets.items())
+        plugins.entry_points.cache_clear()
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    yield install
+    monkeypatch.undo()
+    plugins.entry_points.cache_clear()

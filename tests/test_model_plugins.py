@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.metadata
 import sqlite3
 from pathlib import Path
 
@@ -75,18 +74,9 @@ def stored_models(db: Path) -> list[str]:
 
 
 @pytest.fixture
-def plugin_installed(monkeypatch):
+def plugin_installed(installed_entry_points):
     """An installed package registering Ridge as `ridge` and a broken plugin as `broken`."""
-    real = importlib.metadata.entry_points
-    ours = [importlib.metadata.EntryPoint("ridge", RIDGE, ENTRY_POINTS),
-            importlib.metadata.EntryPoint("broken", "no_such_package.models:Model", ENTRY_POINTS)]
-
-    def entry_points(**params):
-        if params.get("group") == ENTRY_POINTS:
-            return importlib.metadata.EntryPoints(ours)
-        return real(**params)
-
-    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    installed_entry_points(ENTRY_POINTS, {"ridge": RIDGE, "broken": "no_such_package.models:Model"})
 
 
 def test_the_ridge_model_runs_and_shows_under_its_label(tmp_path, capsys):
@@ -152,6 +142,32 @@ def test_an_entry_point_is_a_model_name(plugin_installed):
     assert model_class("ridge") is Ridge
     assert model_label("ridge") == "Ridge regression"
     assert model_class("det_nn") is MODELS["det_nn"]  # a broken plugin costs only itself
+
+
+def test_a_table_reads_the_installed_plugins_once(plugin_installed, monkeypatch, tmp_path):
+    """Reading entry points scans every installed distribution, and a table labels each row of every section: the
+    read is done once, for an installed plugin's rows and those of one not installed here alike."""
+    import importlib.metadata
+
+    from mbrl_mujoco.events import EpisodeEvent
+    from mbrl_mujoco.results import ResultsStore
+    from mbrl_mujoco.statistics import summarize
+    from mbrl_mujoco.viz.tables import render
+
+    with ResultsStore(tmp_path / "r.db") as store:
+        for model in ("ridge", "gone", RIDGE):
+            run = store.start_run(cell={"env": "pendulum", "model": model, "backend": "mujoco", "profile": "quick"},
+                                  config={}, seeds=[0, 1])
+            for e in range(2):
+                store.add_episode(run, [0, 1], EpisodeEvent(e, np.array([-1.0, -2.0]), {}, {"planning": 0.5}), wall_s=1.0)
+            store.finish_run(run)
+        cells = summarize(store)
+    reads = []
+    installed = importlib.metadata.entry_points
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda **params: reads.append(params) or installed(**params))
+    rows = [line for line in render(cells, "markdown").splitlines() if line.startswith("| R") or line.startswith("| g")]
+    assert {row.split(" | ")[0] for row in rows} == {"| Ridge regression", "| gone"} and len(rows) > 6
+    assert reads == [{"group": ENTRY_POINTS}]
 
 
 def test_the_label_defaults_to_the_class_name():

@@ -64,20 +64,12 @@ def test_a_bad_task_is_refused_by_name_before_any_work(tmp_path, capsys, env, me
     assert message in capsys.readouterr().err and not db.exists()
 
 
-def test_an_installed_plugin_task_is_listed_by_the_tasks_command(monkeypatch, capsys):
-    import importlib.metadata
+def test_an_installed_plugin_task_is_listed_by_the_tasks_command(installed_entry_points, capsys):
     import json
 
     from mbrl_mujoco.tasks import ENTRY_POINTS
 
-    real = importlib.metadata.entry_points
-
-    def entry_points(**params):
-        if params.get("group") == ENTRY_POINTS:
-            return importlib.metadata.EntryPoints([importlib.metadata.EntryPoint("short", SHORT, ENTRY_POINTS)])
-        return real(**params)
-
-    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    installed_entry_points(ENTRY_POINTS, {"short": SHORT})
     assert cli_main(["tasks", "--format", "json"]) == 0
     rows = {row["name"]: row for row in json.loads(capsys.readouterr().out)}
     assert rows["short_pendulum"]["horizon"] == 40 and rows["short_pendulum"]["episodes"] == 3
