@@ -68,6 +68,8 @@ class CellSummary:
     episodes_to_threshold: int | None = None
     random_return: float = math.nan
     oracle_return: float = math.nan
+    oracle_seeds: int = 0
+    """Seeds of the oracle cell whose planned mean is `oracle_return` (0 where there is none)."""
     episode_diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     """name → `(S × E)`: every stored diagnostic per seed and episode (NaN where not defined: episode 0 is
     measured before any model)."""
@@ -261,8 +263,9 @@ def _with_sample_efficiency(cells: list[CellSummary], task_options: list[str]) -
         random_return = float(np.concatenate([c.returns[:, 0] for c in group]).mean())
         oracle = sorted((c for c in group if c.model == "oracle"), key=lambda c: c.variant != "")
         oracle_return = oracle[0].planned_mean if oracle else math.nan
+        oracle_seeds = oracle[0].n_seeds if oracle else 0
         for i, c in zip(members, group):
-            out[i] = (replace(c, random_return=random_return, oracle_return=oracle_return,
+            out[i] = (replace(c, random_return=random_return, oracle_return=oracle_return, oracle_seeds=oracle_seeds,
                                episodes_to_threshold=episodes_to_threshold(c.curve_mean, random_return, oracle_return)))
     return out
 

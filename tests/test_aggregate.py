@@ -50,9 +50,10 @@ def fill(path, known=KNOWN):
     with ResultsStore(path) as store:
         for (env, model), returns in known.items():
             cell = {"env": env, "model": model, "backend": "mujoco", "profile": "quick"}
-            run = store.start_run(cell=cell, config={**cell, "seeds": SEEDS}, seeds=SEEDS)
+            seeds = SEEDS[:len(returns)]
+            run = store.start_run(cell=cell, config={**cell, "seeds": seeds}, seeds=seeds)
             for e in range(len(returns[0])):
-                store.add_episode(run, SEEDS, EpisodeEvent(e, np.array([r[e] for r in returns], float)), wall_s=1.0)
+                store.add_episode(run, seeds, EpisodeEvent(e, np.array([r[e] for r in returns], float)), wall_s=1.0)
             store.finish_run(run)
     return path
 
@@ -301,7 +302,19 @@ def test_the_bold_iqm_is_among_the_rows_of_the_most_tasks(tmp_path):
     assert "among the rows counted on the most tasks" in section
 
 
-def test_the_figure_names_the_tasks_of_a_row_scored_on_fewer(tmp_path):
+def test_a_task_normalised_by_an_oracle_of_fewer_seeds_says_so(tmp_path):
+    """The reacher's oracle has run 1 of the 3 seeds of the cells it normalises (its other seeds still to come):
+    their scores count, on its one seed's planned mean, and the note names the task."""
+    known = {**KNOWN, ("reacher", "oracle"): KNOWN[("reacher", "oracle")][:1]}
+    agg = aggregate.aggregate_group(cells_of(fill(tmp_path / "k.db", known)))
+    assert {r.row[0]: r.tasks for r in agg.rows} == {"det_nn": ("pendulum", "reacher"),
+                                                     "det_ensemble": ("pendulum", "reacher")}
+    section = table(tmp_path / "k.db", "markdown").split("### Aggregate over tasks")[1].split("###")[0]
+    assert "normalised by an oracle of fewer seeds than the cells it scores: Reacher (1 of 3 seeds)" in section
+    assert "fewer seeds" not in table(fill(tmp_path / "full.db"), "markdown")
+
+
+def test_the_figure_counts_the_tasks_of_a_row_scored_on_fewer(tmp_path):
     from mbrl_mujoco.viz import plots
 
     known = {k: v for k, v in KNOWN.items() if k != ("reacher", "det_ensemble")}
@@ -309,8 +322,9 @@ def test_the_figure_names_the_tasks_of_a_row_scored_on_fewer(tmp_path):
     fig = plots.figure_aggregate(aggregate.aggregate_group(cells), list(dict.fromkeys(c.row for c in cells)))
     left, right = fig.axes[:2]
     labels = [t.get_text() for t in left.get_yticklabels()]  # hopper has no oracle: the widest row has two tasks
-    assert labels == ["Deterministic NN", "Deterministic Ensemble (pendulum)"]
-    assert [t.get_text() for t in right.get_xticklabels()] == labels
+    assert labels == ["Deterministic NN", "Deterministic Ensemble (1 of 2 tasks)"]
+    assert [t.get_text() for t in right.get_xticklabels()] == ["Deterministic NN", "Deterministic Ensemble"]
+    assert fig._suptitle.get_text().startswith("Aggregate over 2 tasks")  # the hopper, unscored, is not counted
 
 
 def test_a_group_of_one_task_gets_no_aggregate(tmp_path):

@@ -303,9 +303,13 @@ def figure_aggregate(agg, rows: Sequence[Row]):
     """The aggregate over tasks of one group (`aggregate.GroupAggregate`): left, each learnt row's IQM of the
     normalised scores with its stratified-bootstrap 95 % interval (a horizontal interval per row, in the model's
     colour); right, the probability-of-improvement matrix P(row > column) as a heatmap with its numbers. A row
-    scored on fewer tasks than the widest names them, as its IQM is over those alone."""
+    scored on fewer tasks than the widest says on how many, as its IQM is over those alone (the table's "tasks
+    counted" names none either); the matrix, over the tasks each pair shares, takes the plain labels."""
     widest = max(len(r.tasks) for r in agg.rows)
-    labels = [row_label(r.row) + ("" if len(r.tasks) == widest else f" ({', '.join(r.tasks)})") for r in agg.rows]
+    scored = len({task for r in agg.rows for task in r.tasks})
+    names = [row_label(r.row) for r in agg.rows]
+    labels = [name + ("" if len(r.tasks) == widest else f" ({len(r.tasks)} of {scored} tasks)")
+              for name, r in zip(names, agg.rows)]
     n = len(agg.rows)
     with plt.rc_context(STYLE):
         fig, (left, right) = plt.subplots(1, 2, figsize=(4.0 + 0.55 * n + 3.2, 0.45 * n + 1.8), layout="constrained",
@@ -335,14 +339,14 @@ def figure_aggregate(agg, rows: Sequence[Row]):
                 if np.isfinite(matrix[i, j]):
                     right.text(j, i, f"{matrix[i, j]:.2f}", ha="center", va="center", fontsize=7,
                                color="white" if abs(matrix[i, j] - 0.5) > 0.3 else "black")
-        right.set_xticks(np.arange(n), labels, rotation=35, ha="right")
-        right.set_yticks(np.arange(n), labels)
+        right.set_xticks(np.arange(n), names, rotation=35, ha="right")
+        right.set_yticks(np.arange(n), names)
         right.grid(False)
         right.set_xlabel("Y")
         right.set_ylabel("X")
         right.set_title("P(X > Y), mean over shared tasks")
         fig.colorbar(image, ax=right, shrink=0.8)
-        fig.suptitle(f"Aggregate over {len(agg.tasks)} tasks (profile {agg.profile}, backend {agg.backend}; "
+        fig.suptitle(f"Aggregate over {scored} tasks (profile {agg.profile}, backend {agg.backend}; "
                      "the oracle left out)", fontsize=10)
     return fig
 
