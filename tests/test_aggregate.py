@@ -324,7 +324,7 @@ def test_the_figure_counts_the_tasks_of_a_row_scored_on_fewer(tmp_path):
     labels = [t.get_text() for t in left.get_yticklabels()]  # hopper has no oracle: the widest row has two tasks
     assert labels == ["Deterministic NN", "Deterministic Ensemble (1 of 2 tasks)"]
     assert [t.get_text() for t in right.get_xticklabels()] == ["Deterministic NN", "Deterministic Ensemble"]
-    assert fig._suptitle.get_text().startswith("Aggregate over 2 tasks")  # the hopper, unscored, is not counted
+    assert any(t.get_text().startswith("Aggregate over 2 tasks") for t in fig.texts)  # not the hopper, unscored
 
 
 def test_a_group_of_one_task_gets_no_aggregate(tmp_path):
