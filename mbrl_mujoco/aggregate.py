@@ -8,7 +8,8 @@ a row's interval does not depend on which other rows there are).
 - Score of a seed on a task: its mean return over all the cell's episodes (the paper's statistic per seed),
   oracle-normalised, `(return − random) / (oracle − random)` with the cell's `random_return` and `oracle_return`.
   A cell without an oracle return, or whose oracle is not above the random policy, has no score and is left out
-  (`GroupAggregate.left_out` says which and why).
+  (`GroupAggregate.left_out` says which and why). A cell whose oracle has fewer seeds than it still counts, and
+  `GroupAggregate.short_oracles` names its task.
 - Per row (model, variant), over the tasks of the group where it has scores: the interquartile mean (IQM,
   `scipy.stats.trim_mean(x, 0.25)` of all its pooled (task, seed) scores, as rliable) and the plain mean, each
   with a 95 % percentile interval from a stratified bootstrap (strata = tasks: seeds resampled with replacement
@@ -183,7 +184,8 @@ class Improvement:
 class GroupAggregate:
     """The aggregate view of one (profile, backend) group: `tasks` (all of the group's, in its order), `rows` (the
     learnt rows with at least one scored task, in the cells' order), `improvements[(x, y)]` for every ordered pair of
-    distinct such rows sharing a task, and `left_out`: (task, row, why) of each learnt cell without a score."""
+    distinct such rows sharing a task, `left_out`: (task, row, why) of each learnt cell without a score, and
+    `short_oracles` (`short_oracles`)."""
 
     profile: str
     backend: str
@@ -191,6 +193,7 @@ class GroupAggregate:
     rows: list[RowAggregate]
     improvements: dict[tuple[Row, Row], Improvement]
     left_out: list[tuple[str, Row, str]] = field(default_factory=list)
+    short_oracles: dict[str, tuple[int, int]] = field(default_factory=dict)
     n_resamples: int = AGGREGATE_RESAMPLES
     seed: int = AGGREGATE_SEED
 
@@ -210,6 +213,18 @@ def row_scores(cells: Sequence[CellSummary], reference: Sequence[str] = REFERENC
         else:
             scores.setdefault(cell.row, {})[cell.env] = values
     return scores, left_out
+
+
+def short_oracles(cells: Sequence[CellSummary], reference: Sequence[str] = REFERENCE_MODELS
+                  ) -> dict[str, tuple[int, int]]:
+    """Task → (the oracle's seeds, the most seeds of a scored learnt cell it normalises), where the oracle has
+    fewer (its seeds still running, as the walkers'): that task's scores rest on a rougher reference."""
+    short: dict[str, tuple[int, int]] = {}
+    for cell in cells:
+        if cell.model not in reference and normalisation_problem(cell) is None and cell.oracle_seeds < cell.n_seeds:
+            most = short.get(cell.env, (0, 0))[1]
+            short[cell.env] = (cell.oracle_seeds, max(most, cell.n_seeds))
+    return short
 
 
 def aggregate_group(cells: Sequence[CellSummary], *, reference: Sequence[str] = REFERENCE_MODELS,
@@ -242,7 +257,8 @@ def aggregate_group(cells: Sequence[CellSummary], *, reference: Sequence[str] = 
             improvements[(x, y)] = Improvement(x=x, y=y, tasks=shared, probability=probability_of_improvement(a, b),
                                                low=low, high=high)
     return GroupAggregate(profile=cells[0].profile, backend=cells[0].backend, tasks=tasks, rows=rows,
-                          improvements=improvements, left_out=left_out, n_resamples=n_resamples, seed=seed)
+                          improvements=improvements, left_out=left_out,
+                          short_oracles=short_oracles(cells, reference), n_resamples=n_resamples, seed=seed)
 
 
 # -- a variant against its faithful row ------------------------------------------------------------------------------

@@ -386,18 +386,6 @@ AGGREGATE_NOTE = (
 )
 
 
-def short_oracles(cells: Sequence[CellSummary]) -> dict[str, tuple[int, int]]:
-    """Task → (the oracle's seeds, the most seeds of a learnt cell it normalises) where the oracle has fewer: its
-    seeds still running (the walkers'), so the task's scores rest on a rougher reference."""
-    from mbrl_mujoco.aggregate import normalisation_problem
-
-    short: dict[str, tuple[int, int]] = {}
-    for c in cells:
-        if c.model not in REFERENCE_MODELS and normalisation_problem(c) is None and c.oracle_seeds < c.n_seeds:
-            short[c.env] = (c.oracle_seeds, max(c.n_seeds, short.get(c.env, (0, 0))[1]))
-    return short
-
-
 def aggregate_tables(cells: Sequence[CellSummary]) -> list[Table]:
     """'Aggregate over tasks' (rows: the learnt rows; columns: tasks counted, IQM [CI], mean [CI]) and
     'Probability of improvement' (row X, column Y: P(X > Y) [CI]) of one (profile, backend) group; none for a group
@@ -412,9 +400,9 @@ def aggregate_tables(cells: Sequence[CellSummary]) -> list[Table]:
     if agg.left_out:
         note += "; left out for want of a normalised score: " + ", ".join(
             f"{row_label(row)} on {task_label(env)} ({why})" for env, row, why in agg.left_out)
-    if short := short_oracles(cells):
+    if agg.short_oracles:
         note += "; normalised by an oracle of fewer seeds than the cells it scores: " + ", ".join(
-            f"{task_label(env)} ({oracle} of {most} seeds)" for env, (oracle, most) in short.items())
+            f"{task_label(env)} ({oracle} of {most} seeds)" for env, (oracle, most) in agg.short_oracles.items())
     columns = ["tasks counted", "IQM [95 % CI]", "mean [95 % CI]"]
     cells_out: dict[tuple[Row, str], tuple[str, bool]] = {}
     # Bold only among the rows counted on the most tasks: a row of fewer tasks (an ablation on one) is not
