@@ -6,6 +6,16 @@ import pytest
 import torch
 
 
+def pytest_xdist_auto_num_workers(config):
+    """`-n auto`'s count: one test process for each core this process may run on, at most 8 (the suite's longest
+    tests set its time beyond that, and each process imports torch); PYTEST_XDIST_AUTO_NUM_WORKERS overrides it.
+    xdist's own count takes psutil's physical cores, one on a machine of two hyperthreads."""
+    if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
+        return None  # xdist reads it
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1  # not on macOS
+    return min(cores, 8)
+
+
 @pytest.fixture(autouse=True, scope="session")
 def one_thread():
     """One torch thread for the whole suite: the test tensors are tiny, and on a shared 2-core machine a second

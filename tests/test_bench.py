@@ -627,6 +627,7 @@ def test_a_live_writers_cell_is_taken_not_run_again(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # with test_ray's: one Ray at a time
 def test_ray_executor_gives_the_local_table(tmp_path):
     """The real loop on a tiny grid: a local Ray cluster of 2 CPUs started here, against the local process pool."""
     pytest.importorskip("ray")

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 ray = pytest.importorskip("ray")
+pytestmark = pytest.mark.xdist_group("ray")  # one Ray at a time on this machine: its tests share one test worker
 import psutil  # noqa: E402  Ray ships it (ray/thirdparty_files), and puts it on the path when imported
 
 from mbrl_mujoco import grid  # noqa: E402
