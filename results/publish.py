@@ -94,7 +94,9 @@ def walker_campaign(cells: list[dict]) -> list[str]:
     from mbrl_mujoco.profiles import cost_estimate, resolve_config
     from mbrl_mujoco.viz.tables import row_label, task_label
 
-    done = {(c["task"], c["model"]): c["seeds"] for c in cells if c["variant"] == "" and c["engine"] == "pybullet"}
+    runs_as = {"oracle": f"episodes={WALKER_ORACLE_EPISODES}"}  # the row of a model the campaign runs off-profile
+    done = {(c["task"], c["model"]): c["seeds"] for c in cells
+            if c["engine"] == "pybullet" and c["variant"] == runs_as.get(c["model"], "")}
     lines = ["| Model | " + " | ".join(task_label(env) for env in WALKERS) + " |", "| --- |" + " --- |" * len(WALKERS)]
     left = gpu = 0.0
     for model in MODEL_NAMES:
