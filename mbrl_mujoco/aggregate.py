@@ -185,7 +185,7 @@ class GroupAggregate:
     """The aggregate view of one (profile, backend) group: `tasks` (all of the group's, in its order), `rows` (the
     learnt rows with at least one scored task, in the cells' order), `improvements[(x, y)]` for every ordered pair of
     distinct such rows sharing a task, `left_out`: (task, row, why) of each learnt cell without a score, and
-    `short_oracles` (`short_oracles`)."""
+    `short_oracles`: task → (its oracle's seeds, the most seeds of a cell it normalises) where the oracle has fewer."""
 
     profile: str
     backend: str
