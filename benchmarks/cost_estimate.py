@@ -27,7 +27,7 @@ from mbrl_mujoco import profiles
 from mbrl_mujoco.config import config_from_dict
 from mbrl_mujoco.results import ResultsStore
 
-PLANNING = ("FLOP_S", "UNIT_S", "MODEL_CALL_S", "MASK_S", "GP_ENTRY_S", "SIM_STEP_S")
+PLANNING = ("FLOP_S", "UNIT_S", "MODEL_CALL_S", "MASK_S", "GP_ENTRY_S", "SIM_STEP_S", "BULLET_STEP_S")
 TRAINING = ("TRAIN_FLOP_S", "BATCH_S")
 """`profiles`' rates, by the part of a cell's time each costs."""
 

@@ -370,9 +370,10 @@ GP_ENTRY_S = 5.2e-9
 """Seconds per kernel entry of the GP's planning: a query row against a buffer row, per kernel."""
 SIM_STEP_S = 1.2e-6
 """Seconds per MuJoCo step and degree of freedom of the oracle's rollouts (times 1 + nv)."""
-PYBULLET_SIM_FACTOR = 7.0
-"""The oracle's rollouts on the pybullet backend against MuJoCo's: 0.9 s (hopper) and 2.2 s (half-cheetah) of CPU
-a control step and seed against 0.17 and 0.22 s (benchmarks/walkers_world.py)."""
+BULLET_STEP_S = 3.7e-6
+"""The same on the pybullet backend (the walkers' world), fitted to its committed oracle cells: 3 times MuJoCo's
+(benchmarks/walkers_world.py: 0.9 s (hopper) and 2.2 s (half-cheetah) of CPU a control step and seed, against 0.17
+and 0.22 s on MuJoCo; per degree of freedom the two engines' costs differ by task)."""
 
 
 def _buffer_rows(config: RunConfig, task: Task, start: int) -> tuple[list[int], int]:
@@ -418,8 +419,8 @@ def cost_estimate(config: RunConfig, *, start: int = 0) -> float:
         kernels = 1 if model.gp_kernel == "shared" else task.obs_dim
         return fixed + sum(steps * h * s * kernels * n * b * GP_ENTRY_S for b in rows)
     if model.name == "oracle":
-        engine = PYBULLET_SIM_FACTOR if config.backend == "pybullet" else 1.0
-        return fixed + planned * h * s * n * task.frame_skip * (1 + task.model.nv) * SIM_STEP_S * engine
+        step = BULLET_STEP_S if config.backend == "pybullet" else SIM_STEP_S
+        return fixed + planned * h * s * n * task.frame_skip * (1 + task.model.nv) * step
     return fixed  # a plugin model: its calls' fixed cost, all that is known of it
 
 

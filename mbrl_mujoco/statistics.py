@@ -13,7 +13,7 @@ import numpy as np
 from mbrl_mujoco.config import canonical_json, config_from_dict
 from mbrl_mujoco.machine import describe
 from mbrl_mujoco.models import MODEL_NAMES
-from mbrl_mujoco.profiles import held_variants, variant_label
+from mbrl_mujoco.profiles import held_variants, variant_label, variant_of
 from mbrl_mujoco.results import ResultsStore, RunEpisodes, RunRecord, StoreError
 from mbrl_mujoco.tasks import DEFAULT_VARIANT, TASK_NAMES, task_class
 
@@ -196,7 +196,8 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
     Sample efficiency per (profile, backend, env, task options): the random policy's return is the mean of
     episode 0 (random for every model) over every seed of every model on the task; the oracle's return is its mean
     over episodes 1… (the planned ones; episode 0 when it ran only one) and seeds, from the oracle of the same task
-    options (its profile's own where there are several). Without an oracle run the field stays None.
+    options (its profile's own where there are several). Without an oracle run the field stays None. An oracle run of
+    fewer episodes than its profile's, alone on its task, is the profile's own row (`_oracles_of_fewer_episodes`).
     """
     faithful = backend == FAITHFUL
     by_variant: dict[tuple[str, str, str, str, str], list[RunRecord]] = {}
@@ -206,6 +207,8 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
     labels, held = {}, {}
     for key, runs in by_variant.items():
         labels[key], held[key] = _variant(runs[-1])
+    for key in _oracles_of_fewer_episodes(by_variant, labels):
+        labels[key] = ""
     keys = sorted(by_variant, key=lambda k: (_cell_order(k[:4]), labels[k] != "", labels[k]))
     cells = []
     for key in keys:
@@ -251,6 +254,25 @@ def _variant(run: RunRecord) -> tuple[str, tuple[str, ...]]:
         return variant_label(config), held_variants(config)
     except (ValueError, KeyError, TypeError):
         return "", ()
+
+
+def _oracles_of_fewer_episodes(by_variant: dict[tuple, list[RunRecord]], labels: dict[tuple, str]) -> list[tuple]:
+    """The keys of the oracle's variants that stand for its profile's own row: on a task without an oracle run of
+    the profile's own configuration, its one variant that differs from it in the episode count alone (the walkers'
+    oracle runs 11 of the learners' 100). The oracle does not learn, so fewer episodes only measure its mean less
+    precisely; the tables say how many it ran (`viz.tables._mean_se`) and its curve stops there."""
+    rows: dict[tuple, list[tuple]] = {}
+    for key, runs in by_variant.items():
+        if key[1] == "oracle" and (labels[key] == "" or _differs_in_episodes_alone(runs[-1])):
+            rows.setdefault(key[:4], []).append(key)
+    return [keys[0] for keys in rows.values() if len(keys) == 1 and labels[keys[0]]]
+
+
+def _differs_in_episodes_alone(run: RunRecord) -> bool:
+    try:
+        return set(variant_of(config_from_dict(run.config))) == {"episodes"}
+    except (ValueError, KeyError, TypeError):
+        return False
 
 
 def _with_sample_efficiency(cells: list[CellSummary], task_options: list[str]) -> list[CellSummary]:

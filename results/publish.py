@@ -94,17 +94,17 @@ def walker_campaign(cells: list[dict]) -> list[str]:
     from mbrl_mujoco.profiles import cost_estimate, resolve_config
     from mbrl_mujoco.viz.tables import row_label, task_label
 
-    done = {(c["task"], c["model"], c["variant"]): c["seeds"] for c in cells if c["engine"] == "pybullet"}
+    done = {(c["task"], c["model"], c["episodes"]): c["seeds"] for c in cells
+            if c["engine"] == "pybullet" and c["variant"] == ""}
     lines = ["| Model | " + " | ".join(task_label(env) for env in WALKERS) + " |", "| --- |" + " --- |" * len(WALKERS)]
     left = gpu = 0.0
     for model in MODEL_NAMES:
         episodes = WALKER_ORACLE_EPISODES if model == "oracle" else None
-        variant = "" if episodes is None else f"episodes={episodes}"  # table's label of the row the campaign runs
         row = []
         for env in WALKERS:
             config = resolve_config(env, model, profile="paper", backend="pybullet", seeds=tuple(range(PAPER_SEEDS)),
                                     episodes=episodes, device="cpu")
-            seeds = done.get((env, model, variant))
+            seeds = done.get((env, model, config.episodes))
             hours = cost_estimate(config) / 3600 * (1 - (seeds or 0) / PAPER_SEEDS)
             if model == "concrete_dropout":
                 gpu += hours

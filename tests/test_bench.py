@@ -759,7 +759,7 @@ def test_cost_estimate_scales_with_the_work():
     assert 1.5 < five / one < 5  # seeds in lockstep share each call's fixed cost
     assert cost("pendulum", "gp", overrides={"model.gp_kernel": "per_output"}) > 2 * cost("pendulum", "gp")
     assert cost("half_cheetah", "concrete_dropout", seeds=range(5)) > 100 * 3600  # hundreds of core-hours on a CPU
-    assert cost("half_cheetah", "oracle", backend="pybullet") > 4 * cost("half_cheetah", "oracle")  # Bullet's rollouts
+    assert cost("half_cheetah", "oracle", backend="pybullet") > 2.5 * cost("half_cheetah", "oracle")  # Bullet's rollouts
     quick = sum(cost(env, model, profile="quick", seeds=range(5)) for env in TASK_NAMES for model in MODEL_NAMES)
     assert quick < 3600, "the README's first command, the quick grid, must start without --yes"
     per_row = cost("pendulum", "concrete_dropout")

@@ -75,12 +75,13 @@ def test_the_tally_counts_finished_faithful_cells_and_names_those_outside_2_comb
 
 
 def test_the_walker_campaign_counts_the_seeds_of_the_rows_it_runs():
-    """The oracle runs its 11 episodes a seed (its row is 'episodes=11'), the others the profile's; a row of another
-    engine or variant is not the campaign's."""
-    def cell(task, model, seeds, variant="", engine="pybullet"):
-        return {"task": task, "model": model, "seeds": seeds, "variant": variant, "engine": engine}
+    """The oracle runs its 11 episodes a seed, the others the profile's 100; a row of other episodes, engine or
+    variant is not the campaign's."""
+    def cell(task, model, seeds, variant="", engine="pybullet", episodes=100):
+        return {"task": task, "model": model, "seeds": seeds, "variant": variant, "engine": engine,
+                "episodes": episodes}
 
-    cells = [cell("hopper", "det_nn", 5), cell("hopper", "oracle", 3, variant="episodes=11"),
+    cells = [cell("hopper", "det_nn", 5), cell("hopper", "oracle", 3, episodes=11),
              cell("half_cheetah", "oracle", 5),  # the profile's 100 episodes: not the campaign's row
              cell("half_cheetah", "gp", 5, engine="mujoco"), cell("half_cheetah", "gp", 2, variant="ours")]
     rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1:] for line in publish.walker_campaign(cells)[2:9]}

@@ -193,6 +193,35 @@ def test_a_variant_is_a_row_of_its_own(store_path):
         "", "planner.horizon=5"]
 
 
+def test_an_oracle_of_fewer_episodes_alone_on_its_task_stands_for_its_profiles_row(tmp_path):
+    """As the walkers' oracle, which runs 11 of the learners' 100 episodes: the row of the profile's own
+    configuration, saying how many it ran, and what normalises the task, until an oracle run of every episode
+    comes; then that one is the row and the shorter a variant of its own."""
+    path = tmp_path / "short.db"
+    cell = {"env": "reacher", "model": "oracle", "backend": "mujoco", "profile": "quick"}
+
+    def add(model, returns, **overrides):
+        with ResultsStore(path) as store:
+            run = store.start_run(cell={**cell, "model": model}, config=real_config("reacher", model, [0], **overrides),
+                                  seeds=[0])
+            for e, value in enumerate(returns):
+                store.add_episode(run, [0], EpisodeEvent(e, np.array([value])), wall_s=1.0)
+            store.finish_run(run)
+
+        with ResultsStore(path, readonly=True) as store:
+            return {(c.model, c.variant): c for c in summarize(store)}
+
+    add("det_nn", [-50.0] + [-20.0] * 7)  # the quick profile's 8 reacher episodes
+    cells = add("oracle", [-50.0, -2.0, -4.0], episodes="3")
+    assert sorted(cells) == [("det_nn", ""), ("oracle", "")] and cells[("oracle", "")].n_episodes == 3
+    assert cells[("det_nn", "")].oracle_return == -3.0  # the mean of its planned episodes
+    for text in (table(path, "markdown"), table(path, "markdown", "--against-paper")):
+        assert "| Oracle (simulator) | -18.67 ± 15.68 (3 of 8 episodes) |" in text
+    cells = add("oracle", [-50.0] + [-1.0] * 7)
+    assert cells[("oracle", "")].n_episodes == 8 and cells[("oracle", "episodes=3")].n_episodes == 3
+    assert cells[("det_nn", "")].oracle_return == -1.0
+
+
 def test_runs_of_other_seeds_pool_and_a_rerun_seed_supersedes(tmp_path):
     path = tmp_path / "pooled.db"
     cell = {"env": "pendulum", "model": "gp", "backend": "mujoco", "profile": "quick"}
