@@ -204,10 +204,10 @@ def summarize(store: ResultsStore, *, profile: str | None = None, backend: str |
     for run in store.runs(status="done", profile=profile, backend=None if faithful else backend):
         if not faithful or run.backend == faithful_backend(run):
             by_variant.setdefault((*run.cell, run.identity), []).append(run)  # runs come oldest first
-    labels, held = {}, {}
+    labels, held, settings = {}, {}, {}
     for key, runs in by_variant.items():
-        labels[key], held[key] = _variant(runs[-1])
-    for key in _oracles_of_fewer_episodes(by_variant, labels):
+        labels[key], held[key], settings[key] = _variant(runs[-1])
+    for key in _oracles_of_fewer_episodes(settings):
         labels[key] = ""
     keys = sorted(by_variant, key=lambda k: (_cell_order(k[:4]), labels[k] != "", labels[k]))
     cells = []
@@ -246,33 +246,27 @@ def faithful_backend(run: RunRecord) -> str:
         return "mujoco"
 
 
-def _variant(run: RunRecord) -> tuple[str, tuple[str, ...]]:
-    """(`profiles.variant_label`, `profiles.held_variants`) of a stored run; ('', ()) for a run this version cannot
-    resolve (a configuration that is not a RunConfig's, a task or profile it does not know)."""
+def _variant(run: RunRecord) -> tuple[str, tuple[str, ...], frozenset[str]]:
+    """(`profiles.variant_label`, `profiles.held_variants`, the settings of `profiles.variant_of`) of a stored run;
+    ('', (), ∅) for a run this version cannot resolve (a configuration that is not a RunConfig's, a task or profile
+    it does not know)."""
     try:
         config = config_from_dict(run.config)
-        return variant_label(config), held_variants(config)
+        return variant_label(config), held_variants(config), frozenset(variant_of(config))
     except (ValueError, KeyError, TypeError):
-        return "", ()
+        return "", (), frozenset()
 
 
-def _oracles_of_fewer_episodes(by_variant: dict[tuple, list[RunRecord]], labels: dict[tuple, str]) -> list[tuple]:
+def _oracles_of_fewer_episodes(settings: dict[tuple, frozenset[str]]) -> list[tuple]:
     """The keys of the oracle's variants that stand for its profile's own row: on a task without an oracle run of
     the profile's own configuration, its one variant that differs from it in the episode count alone (the walkers'
     oracle runs 11 of the learners' 100). The oracle does not learn, so fewer episodes only measure its mean less
     precisely; the tables say how many it ran (`viz.tables._mean_se`) and its curve stops there."""
     rows: dict[tuple, list[tuple]] = {}
-    for key, runs in by_variant.items():
-        if key[1] == "oracle" and (labels[key] == "" or _differs_in_episodes_alone(runs[-1])):
+    for key, differing in settings.items():  # keys: (env, model, backend, profile, identity)
+        if key[1] == "oracle" and differing <= {"episodes"}:
             rows.setdefault(key[:4], []).append(key)
-    return [keys[0] for keys in rows.values() if len(keys) == 1 and labels[keys[0]]]
-
-
-def _differs_in_episodes_alone(run: RunRecord) -> bool:
-    try:
-        return set(variant_of(config_from_dict(run.config))) == {"episodes"}
-    except (ValueError, KeyError, TypeError):
-        return False
+    return [keys[0] for keys in rows.values() if len(keys) == 1 and settings[keys[0]]]
 
 
 def _with_sample_efficiency(cells: list[CellSummary], task_options: list[str]) -> list[CellSummary]:

@@ -99,11 +99,10 @@ def walker_campaign(cells: list[dict]) -> list[str]:
     lines = ["| Model | " + " | ".join(task_label(env) for env in WALKERS) + " |", "| --- |" + " --- |" * len(WALKERS)]
     left = gpu = 0.0
     for model in MODEL_NAMES:
-        episodes = WALKER_ORACLE_EPISODES if model == "oracle" else None
         row = []
         for env in WALKERS:
             config = resolve_config(env, model, profile="paper", backend="pybullet", seeds=tuple(range(PAPER_SEEDS)),
-                                    episodes=episodes, device="cpu")
+                                    episodes=WALKER_ORACLE_EPISODES if model == "oracle" else None, device="cpu")
             seeds = done.get((env, model, config.episodes))
             hours = cost_estimate(config) / 3600 * (1 - (seeds or 0) / PAPER_SEEDS)
             if model == "concrete_dropout":
