@@ -6,11 +6,14 @@
 # the copy records is taken as it is on disk (a bench writes a checkpoint before the store records it, and keeps it
 # until the next but one is written, so the recorded files are there once the copy is made). The commit is built in
 # a separate index and touches nothing else; the working files stay as the benches have them.
+# A checkpoint over SNAPSHOT_MAX_MB (default 5) is left out and named: an ensemble's (15 MB of weights on a walker,
+# a new one each episode) would grow the repository by a gigabyte over a campaign; without its file, a bench on a
+# fresh checkout says the checkpoint is missing and starts that cell over.
 # Usage: results/snapshot.sh STORE MESSAGE        e.g. every 30 minutes:
 #   while sleep 1800; do results/snapshot.sh results/paper/results.db "results/paper: the runs in flight"; done
 set -eu
 cd "$(git rev-parse --show-toplevel)"
-store=$1 message=$2
+store=$1 message=$2 max_bytes=$((${SNAPSHOT_MAX_MB:-5} * 1000000))
 copy=$(mktemp) index=$(mktemp -u)
 trap 'rm -f "$copy" "$index"' EXIT
 # The names of the recorded checkpoints' files, one per line.
@@ -29,7 +32,9 @@ git rm -r -q --cached --ignore-unmatch -- "$store.checkpoints"
 git update-index --add --cacheinfo "100644,$(git hash-object -w "$copy"),$store"
 for file in $recorded; do
     path=$store.checkpoints/$file
-    if [ -f "$path" ]; then  # (a finished run's record stays, its file removed)
+    if [ -f "$path" ] && [ "$(stat -c %s "$path")" -gt "$max_bytes" ]; then
+        echo "snapshot: $path left out (over ${SNAPSHOT_MAX_MB:-5} MB)"
+    elif [ -f "$path" ]; then  # (a finished run's record stays, its file removed)
         git update-index --add --cacheinfo "100644,$(git hash-object -w "$path"),$path"
     fi
 done

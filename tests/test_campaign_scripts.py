@@ -149,7 +149,7 @@ def test_a_dry_run_lists_every_bench_s_cells_left_and_commits_nothing(checkout: 
     assert git(checkout, "log", "--format=%s").splitlines() == ["start"]
 
 
-def test_a_snapshot_commits_the_store_with_its_wal_and_the_recorded_checkpoints_leaving_the_files_alone(
+def test_a_snapshot_commits_the_store_with_its_wal_and_the_recorded_checkpoints_but_large_ones_leaving_files_alone(
         checkout: Path):
     import sqlite3
 
@@ -160,36 +160,40 @@ def test_a_snapshot_commits_the_store_with_its_wal_and_the_recorded_checkpoints_
     writer.execute("PRAGMA journal_mode=WAL")
     writer.execute("PRAGMA wal_autocheckpoint=0")
     writer.execute("CREATE TABLE checkpoints (name TEXT PRIMARY KEY, episodes INTEGER NOT NULL)")
-    writer.executemany("INSERT INTO checkpoints VALUES (?, ?)", [("run", 4), ("finished", 99)])
+    writer.executemany("INSERT INTO checkpoints VALUES (?, ?)", [("run", 4), ("finished", 99), ("large", 2)])
     writer.commit()
     for episodes in (3, 4):  # the one before the recorded one is kept on disk, and not committed
         (folder / f"run.{episodes}.pt").write_bytes(bytes([episodes]) * 100)
+    (folder / "large.2.pt").write_bytes(bytes(1_000_001))  # over SNAPSHOT_MAX_MB=1: left out
     on_disk = {p.name: p.read_bytes() for p in folder.iterdir()}
     assert (checkout / "results/paper/results.db-wal").stat().st_size > 0
 
     def snapshot() -> str:
         env = {"PATH": os.environ["PATH"], "HOME": str(checkout.parent), "GIT_AUTHOR_NAME": "t",
-               "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+               "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t",
+               "SNAPSHOT_MAX_MB": "1"}
         return subprocess.run(["bash", "results/snapshot.sh", "results/paper/results.db", "in flight"], cwd=checkout,
                               env=env, check=True, capture_output=True, text=True).stdout
 
-    assert "in flight" in snapshot()
+    out = snapshot()
+    assert "in flight" in out and "results.db.checkpoints/large.2.pt left out (over 1 MB)" in out
     files = git(checkout, "ls-tree", "-r", "--name-only", "HEAD", "results/paper").split()
     assert [f for f in files if "results.db" in f] == ["results/paper/results.db", "results/paper/results.db.checkpoints/run.4.pt"]
     committed = checkout.parent / "committed.db"
     committed.write_bytes(subprocess.run(["git", "show", "HEAD:results/paper/results.db"], cwd=checkout,
                                          check=True, capture_output=True).stdout)
     with sqlite3.connect(committed) as copy:
-        assert sorted(copy.execute("SELECT name, episodes FROM checkpoints")) == [("finished", 99), ("run", 4)]
+        assert sorted(copy.execute("SELECT name, episodes FROM checkpoints")) == [("finished", 99), ("large", 2),
+                                                                                   ("run", 4)]
     assert subprocess.run(["git", "show", "HEAD:results/paper/results.db.checkpoints/run.4.pt"], cwd=checkout,
                           check=True, capture_output=True).stdout == on_disk["run.4.pt"]
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == on_disk
     assert git(checkout, "diff", "--cached", "--name-only") == ""  # the index agrees with the new commit
     writer.execute("INSERT INTO checkpoints VALUES ('other', 1)")  # the bench goes on writing to the same file
     writer.commit()
-    assert writer.execute("SELECT count(*) FROM checkpoints").fetchone() == (3,)
+    assert writer.execute("SELECT count(*) FROM checkpoints").fetchone() == (4,)
     writer.close()
 
     assert snapshot() != "" and len(git(checkout, "log", "--format=%H").split()) == 3
     head = git(checkout, "rev-parse", "HEAD")
-    assert snapshot().startswith("snapshot: nothing new") and git(checkout, "rev-parse", "HEAD") == head
+    assert snapshot().endswith("snapshot: nothing new\n") and git(checkout, "rev-parse", "HEAD") == head
