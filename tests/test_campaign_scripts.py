@@ -1,10 +1,11 @@
 """The campaign scripts under results/ (run_faithful.sh, run_walkers.sh and its GPU part, run_ablations.sh,
 planners/run.sh) against a fake `mbrl-mujoco` that logs its arguments: each script runs the benches it says, and
 `results/campaign.sh` commits a store after a bench that ran a cell, and only then, with the removal of a committed
-checkpoint."""
+checkpoint; `results/snapshot.sh` commits a store in flight, and `results/stop.sh` stops its benches, then commits it."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -197,3 +198,62 @@ def test_a_snapshot_commits_the_store_with_its_wal_and_the_recorded_checkpoints_
     assert snapshot() != "" and len(git(checkout, "log", "--format=%H").split()) == 3
     head = git(checkout, "rev-parse", "HEAD")
     assert snapshot().endswith("snapshot: nothing new\n") and git(checkout, "rev-parse", "HEAD") == head
+
+
+FAKE_BENCH = """#!/usr/bin/env bash
+# A bench that runs until SIGTERM, then takes a moment to close its store, logging each step.
+trap 'echo "$$ stopped" >> "$LOG"; sleep 0.3; echo "$$ closed" >> "$LOG"; exit 0' TERM
+echo "$$ started" >> "$LOG"
+while true; do sleep 0.05; done
+"""
+
+
+def test_stop_ends_this_checkout_s_benches_of_the_store_one_after_the_other_then_commits_it(
+        checkout: Path, tmp_path: Path):
+    import signal
+    import sqlite3
+    import time
+
+    for script in ("results/stop.sh", "results/snapshot.sh"):
+        shutil.copy(REPO / script, checkout / script)
+    store = checkout / "results/paper/results.db"
+    store.unlink()
+    with sqlite3.connect(store) as db:
+        db.execute("CREATE TABLE checkpoints (name TEXT PRIMARY KEY, episodes INTEGER NOT NULL)")
+        db.execute("INSERT INTO checkpoints VALUES ('cell', 3)")
+    (checkout / "results/paper/results.db.checkpoints/cell.3.pt").write_bytes(b"weights")
+    bench, log, elsewhere = tmp_path / "mbrl-mujoco", tmp_path / "benches.log", tmp_path / "elsewhere"
+    bench.write_text(FAKE_BENCH)
+    elsewhere.mkdir()
+    env = {"PATH": os.environ["PATH"], "HOME": str(tmp_path), "LOG": str(log), "GIT_AUTHOR_NAME": "t",
+           "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    pids = []
+
+    def start(cwd: Path, results: str) -> str:  # detached, as a campaign's bench is no child of the one stopping it
+        subprocess.run(["bash", "-c", f"setsid bash {bench} bench --yes --results {results} --profile paper "
+                        "> /dev/null 2>&1 &"], cwd=cwd, env=env, check=True)
+        deadline = time.monotonic() + 10
+        while len(log.read_text().splitlines() if log.exists() else []) == len(pids):
+            assert time.monotonic() < deadline, "a fake bench did not start"
+            time.sleep(0.05)
+        pids.append(log.read_text().splitlines()[-1].split()[0])
+        return pids[-1]
+
+    try:
+        ours = [start(checkout, "results/paper/results.db") for _ in range(2)]
+        others = [start(elsewhere, "results/paper/results.db"), start(checkout, "results/paper/results.db.old")]
+        out = subprocess.run(["bash", "results/stop.sh", "results/paper/results.db", "stopped"], cwd=checkout,
+                             env=env, check=True, capture_output=True, text=True, timeout=60).stdout
+        events = [line for line in log.read_text().splitlines() if not line.endswith(" started")]
+        assert events == [f"{ours[0]} stopped", f"{ours[0]} closed", f"{ours[1]} stopped", f"{ours[1]} closed"]
+        for pid in others:
+            os.kill(int(pid), 0)  # still running
+        assert f"stop: bench {ours[1]} stopped" in out and (checkout / "results/STOP").exists()
+        assert git(checkout, "log", "-1", "--format=%s").strip() == "stopped"
+        files = git(checkout, "ls-tree", "-r", "--name-only", "HEAD", "results/paper").split()
+        assert [f for f in files if "results.db" in f] == ["results/paper/results.db",
+                                                           "results/paper/results.db.checkpoints/cell.3.pt"]
+    finally:
+        for pid in pids:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(int(pid), signal.SIGKILL)
