@@ -6,7 +6,7 @@
 # to a plain journal, which two closing at once would not); then commits the store and the checkpoints it records
 # with results/snapshot.sh (those over SNAPSHOT_MAX_MB left out). Benches of other checkouts are left alone.
 # Remove results/STOP before the next start.
-# Usage: results/stop.sh STORE MESSAGE
+# Usage: results/stop.sh STORE MESSAGE    (STORE as the benches were given it, e.g. results/paper/results.db)
 set -eu
 top=$(git rev-parse --show-toplevel)
 cd "$top"
