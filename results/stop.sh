@@ -16,12 +16,12 @@ benches() {  # the pids of this checkout's benches with `--results STORE`
     local proc
     for proc in /proc/[0-9]*; do
         [ "$(readlink "$proc/cwd" 2>/dev/null)" = "$top" ] || continue
-        tr '\0' ' ' < "$proc/cmdline" 2>/dev/null | grep -q -- "[m]brl-mujoco bench .*--results $store " \
+        tr '\0' ' ' 2>/dev/null < "$proc/cmdline" | grep -q -- "[m]brl-mujoco bench .*--results $store " \
             && echo "${proc#/proc/}"
     done
     return 0
 }
-alive() { [ -n "$(tr -d '\0' < "/proc/$1/cmdline" 2>/dev/null)" ]; }  # (a zombie's command line is empty)
+alive() { [ -n "$(tr -d '\0' 2>/dev/null < "/proc/$1/cmdline")" ]; }  # (a zombie's command line is empty)
 
 touch results/STOP
 for pid in $(benches); do

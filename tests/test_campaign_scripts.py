@@ -216,12 +216,13 @@ def test_stop_ends_this_checkout_s_benches_of_the_store_one_after_the_other_then
 
     for script in ("results/stop.sh", "results/snapshot.sh"):
         shutil.copy(REPO / script, checkout / script)
-    store = checkout / "results/paper/results.db"
-    store.unlink()
+    # A store no real bench writes, so that a broken filter cannot stop this machine's own benches.
+    store = checkout / "results/stopped/results.db"
+    (checkout / "results/stopped/results.db.checkpoints").mkdir(parents=True)
     with sqlite3.connect(store) as db:
         db.execute("CREATE TABLE checkpoints (name TEXT PRIMARY KEY, episodes INTEGER NOT NULL)")
         db.execute("INSERT INTO checkpoints VALUES ('cell', 3)")
-    (checkout / "results/paper/results.db.checkpoints/cell.3.pt").write_bytes(b"weights")
+    (checkout / "results/stopped/results.db.checkpoints/cell.3.pt").write_bytes(b"weights")
     bench, log, elsewhere = tmp_path / "mbrl-mujoco", tmp_path / "benches.log", tmp_path / "elsewhere"
     bench.write_text(FAKE_BENCH)
     elsewhere.mkdir()
@@ -240,19 +241,19 @@ def test_stop_ends_this_checkout_s_benches_of_the_store_one_after_the_other_then
         return pids[-1]
 
     try:
-        ours = [start(checkout, "results/paper/results.db") for _ in range(2)]
-        others = [start(elsewhere, "results/paper/results.db"), start(checkout, "results/paper/results.db.old")]
-        out = subprocess.run(["bash", "results/stop.sh", "results/paper/results.db", "stopped"], cwd=checkout,
-                             env=env, check=True, capture_output=True, text=True, timeout=60).stdout
+        ours = [start(checkout, "results/stopped/results.db") for _ in range(2)]
+        others = [start(elsewhere, "results/stopped/results.db"), start(checkout, "results/stopped/results.db.old")]
+        stop = subprocess.run(["bash", "results/stop.sh", "results/stopped/results.db", "stopped"], cwd=checkout,
+                              env=env, check=True, capture_output=True, text=True, timeout=60)
         events = [line for line in log.read_text().splitlines() if not line.endswith(" started")]
         assert events == [f"{ours[0]} stopped", f"{ours[0]} closed", f"{ours[1]} stopped", f"{ours[1]} closed"]
         for pid in others:
             os.kill(int(pid), 0)  # still running
-        assert f"stop: bench {ours[1]} stopped" in out and (checkout / "results/STOP").exists()
+        assert f"stop: bench {ours[1]} stopped" in stop.stdout and stop.stderr == ""
+        assert (checkout / "results/STOP").exists()
         assert git(checkout, "log", "-1", "--format=%s").strip() == "stopped"
-        files = git(checkout, "ls-tree", "-r", "--name-only", "HEAD", "results/paper").split()
-        assert [f for f in files if "results.db" in f] == ["results/paper/results.db",
-                                                           "results/paper/results.db.checkpoints/cell.3.pt"]
+        assert git(checkout, "ls-tree", "-r", "--name-only", "HEAD", "results/stopped").split() == [
+            "results/stopped/results.db", "results/stopped/results.db.checkpoints/cell.3.pt"]
     finally:
         for pid in pids:
             with contextlib.suppress(ProcessLookupError):
