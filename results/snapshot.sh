@@ -13,7 +13,7 @@
 #   while sleep 1800; do results/snapshot.sh results/paper/results.db "results/paper: the runs in flight"; done
 set -eu
 cd "$(git rev-parse --show-toplevel)"
-store=$1 message=$2 max_bytes=$((${SNAPSHOT_MAX_MB:-5} * 1000000))
+store=$1 message=$2 max_mb=${SNAPSHOT_MAX_MB:-5}
 copy=$(mktemp) index=$(mktemp -u)
 trap 'rm -f "$copy" "$index"' EXIT
 # The names of the recorded checkpoints' files, one per line.
@@ -32,9 +32,10 @@ git rm -r -q --cached --ignore-unmatch -- "$store.checkpoints"
 git update-index --add --cacheinfo "100644,$(git hash-object -w "$copy"),$store"
 for file in $recorded; do
     path=$store.checkpoints/$file
-    if [ -f "$path" ] && [ "$(stat -c %s "$path")" -gt "$max_bytes" ]; then
-        echo "snapshot: $path left out (over ${SNAPSHOT_MAX_MB:-5} MB)"
-    elif [ -f "$path" ]; then  # (a finished run's record stays, its file removed)
+    [ -f "$path" ] || continue  # (a finished run's record stays, its file removed)
+    if [ "$(stat -c %s "$path")" -gt $((max_mb * 1000000)) ]; then
+        echo "snapshot: $path left out (over $max_mb MB)"
+    else
         git update-index --add --cacheinfo "100644,$(git hash-object -w "$path"),$path"
     fi
 done

@@ -49,13 +49,17 @@ def checkout(tmp_path: Path) -> Path:
     return repo
 
 
+def script_env(home: Path, **extra: str) -> dict[str, str]:
+    """The environment a script runs in here: PATH, HOME, a git identity, and `extra`."""
+    return {"PATH": os.environ["PATH"], "HOME": str(home), "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
+            "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t", **extra}
+
+
 def run_script(repo: Path, script: str, *args: str, ran: int = 1, **extra_env: str) -> list[str]:
     """Run `script` with the fake bench (and `extra_env`); the argument lines of its bench calls."""
     log = repo.parent / "bench.log"
     log.unlink(missing_ok=True)
-    env = {"PATH": os.environ["PATH"], "HOME": str(repo.parent), "MBRL": str(repo.parent / "mbrl"),
-           "BENCH_LOG": str(log), "RAN": str(ran), "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
-           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t", **extra_env}
+    env = script_env(repo.parent, MBRL=str(repo.parent / "mbrl"), BENCH_LOG=str(log), RAN=str(ran), **extra_env)
     out = subprocess.run(["bash", script, *args], cwd=repo, env=env, check=True, capture_output=True, text=True)
     (repo.parent / "script.out").write_text(out.stdout)
     return log.read_text().splitlines()
@@ -170,11 +174,9 @@ def test_a_snapshot_commits_the_store_with_its_wal_and_the_recorded_checkpoints_
     assert (checkout / "results/paper/results.db-wal").stat().st_size > 0
 
     def snapshot() -> str:
-        env = {"PATH": os.environ["PATH"], "HOME": str(checkout.parent), "GIT_AUTHOR_NAME": "t",
-               "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t",
-               "SNAPSHOT_MAX_MB": "1"}
         return subprocess.run(["bash", "results/snapshot.sh", "results/paper/results.db", "in flight"], cwd=checkout,
-                              env=env, check=True, capture_output=True, text=True).stdout
+                              env=script_env(checkout.parent, SNAPSHOT_MAX_MB="1"), check=True, capture_output=True,
+                              text=True).stdout
 
     out = snapshot()
     assert "in flight" in out and "results.db.checkpoints/large.2.pt left out (over 1 MB)" in out
@@ -226,8 +228,7 @@ def test_stop_ends_this_checkout_s_benches_of_the_store_one_after_the_other_then
     bench, log, elsewhere = tmp_path / "mbrl-mujoco", tmp_path / "benches.log", tmp_path / "elsewhere"
     bench.write_text(FAKE_BENCH)
     elsewhere.mkdir()
-    env = {"PATH": os.environ["PATH"], "HOME": str(tmp_path), "LOG": str(log), "GIT_AUTHOR_NAME": "t",
-           "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    env = script_env(tmp_path, LOG=str(log))
     pids = []
 
     def start(cwd: Path, results: str) -> str:  # detached, as a campaign's bench is no child of the one stopping it
